@@ -1,0 +1,80 @@
+"""The plant stand-in: the simulated "real rig".
+
+Richer than the nominal model, so that a sim-to-real gap exists to be found:
+more beam modes (``standin.n_modes``, default 5 per beam: the 19.6 and 38.6 Hz
+modes the nominal model lacks), a hysteretic presliding friction law (LuGre by
+default, or generalised Maxwell-slip) with its break-away ratio and presliding
+angle drawn per seed across the datasheet's ranges, exact line-of-sight
+geometry, and optional hidden actuator/sensor effects.
+
+Its settings are *hidden*: nothing in the diagnosis reads them; it sees only
+the bags the stand-in's graph records.
+
+:func:`make_standin` is the built-in plant factory of the plug-in contract
+(``FACTORY(rig: dict, seed: int)``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from .friction import friction_from_spec
+from .model import HubBeamModel
+from .params import Rig, load_rig
+from .plant import HubBeamPlant
+
+__all__ = ["make_standin", "make_no_stiction_standin", "draw_friction", "standin_from_settings"]
+
+
+def draw_friction(rig: Rig, seed: int) -> dict[str, float]:
+    """Draw the stand-in's hidden friction across the datasheet's stated ranges.
+
+    Break-away ratio uniform in ``breakaway_ratio_range``; presliding angle
+    log-uniform in ``presliding_range`` (it spans a decade).
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5717C7]))
+    lo, hi = rig.breakaway_ratio_range
+    plo, phi = rig.presliding_range
+    return {
+        "breakaway_ratio": float(rng.uniform(lo, hi)),
+        "presliding": float(np.exp(rng.uniform(np.log(plo), np.log(phi)))),
+    }
+
+
+def standin_from_settings(rig: Rig, settings: Mapping[str, Any]) -> HubBeamPlant:
+    """Build a stand-in from explicit hidden settings.
+
+    ``settings`` keys: ``friction`` (a :func:`friction_from_spec` dict),
+    ``effects`` (plant effects, :data:`hubbeam_ros.rig.plant.EFFECT_KEYS`),
+    and optional ``n_modes``, ``geometry``, ``substep`` overriding the rig's
+    ``standin`` section. Rig-level variants (tip mass, damping) are applied
+    to ``rig`` by the caller with :func:`hubbeam_ros.rig.params.with_overrides`.
+    """
+    sec = dict(rig.source.get("standin", {}))
+    n_modes = int(settings.get("n_modes", sec.get("n_modes", 5)))
+    model = HubBeamModel(rig, n_modes)
+    spec = {"law": sec.get("friction_law", "lugre"), "v_stribeck": sec.get("v_stribeck", 1e-3)}
+    spec.update(settings.get("friction", {}))
+    friction = friction_from_spec(spec, rig, model.J_total)
+    return HubBeamPlant(
+        rig,
+        model=model,
+        friction=friction,
+        geometry=str(settings.get("geometry", sec.get("geometry", "exact"))),
+        substep=float(settings.get("substep", sec.get("substep", 2e-4))),
+        effects=settings.get("effects", {}),
+    )
+
+
+def make_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:
+    """The default plant factory: hysteretic stiction drawn from ``seed``."""
+    r = rig if isinstance(rig, Rig) else load_rig(rig)
+    return standin_from_settings(r, {"friction": draw_friction(r, seed)})
+
+
+def make_no_stiction_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:
+    """A stand-in whose hub never sticks (the datasheet's sliding law), otherwise as rich."""
+    r = rig if isinstance(rig, Rig) else load_rig(rig)
+    return standin_from_settings(r, {"friction": {"law": "nominal"}})
