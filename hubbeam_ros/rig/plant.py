@@ -128,6 +128,11 @@ class HubBeamPlant:
         self.anchor = float(hub_angle)
         self.slide_dir = 0.0
         self.events = 0
+        #: set to a list to record stick-slip events: (time, 'break'|'stick', spring torque or velocity)
+        self.event_log: list[tuple[float, str, float]] | None = getattr(self, "event_log", None)
+        if self.event_log is not None:
+            self.event_log.clear()
+        self._t_phase = 0.0
         if hasattr(self.friction, "reset"):
             self.friction.reset()
 
@@ -311,6 +316,12 @@ class HubBeamPlant:
             else:
                 te, xe = 0.0, x0
             self.x = xe
+            if self.event_log is not None:
+                t_ev = self.t + (h - remaining) + te
+                if self.stuck:
+                    self.event_log.append((t_ev, "break", f.k_p * (xe[0] - self.anchor)))
+                else:
+                    self.event_log.append((t_ev, "stick", float(xe[nd])))
             self._switch()
             remaining -= te
             if remaining <= 1e-12:

@@ -1,0 +1,141 @@
+"""The hybrid plant: stick-slip events, the published frequency shift, determinism, speed-free checks."""
+
+import numpy as np
+import pytest
+
+from hubbeam_ros.rig import (
+    HubBeamModel, HubBeamPlant, NominalFriction, SpringStiction, StrainGauges, draw_friction,
+    friction_from_spec, load_rig, load_rig_dict, make_standin, simulate, standin_from_settings,
+)
+
+RIG = load_rig()
+DT = RIG.dt
+
+
+def dominant_hz(x, lo=0.3, hi=3.0):
+    """Peak of the Hann-windowed, zero-padded spectrum between lo and hi Hz."""
+    x = np.asarray(x) - np.mean(x)
+    N = 1 << 18
+    F = np.abs(np.fft.rfft(x * np.hanning(len(x)), N))
+    f = np.fft.rfftfreq(N, DT)
+    m = (f > lo) & (f < hi)
+    return f[m][np.argmax(F[m])]
+
+
+def pulse_experiment(plant, T=14.0, volts=1.0, width=3.0):
+    v = np.zeros(int(T / DT))
+    v[: int(width / DT)] = volts
+    return v, simulate(plant, v, DT, hub_angle=0.0)
+
+
+def last_motion(o, thresh=1e-3):
+    return o["t"][np.nonzero(np.abs(o["hub_rate"]) > thresh)[0][-1]]
+
+
+@pytest.mark.parametrize("seed", [0, 7])
+def test_published_frequency_shift_on_hysteretic_standin(seed):
+    """Datasheet reference: sliding, the strain rings at the hub-free 1.43 Hz; stuck, at the
+    cantilever 1.0 Hz. Estimated from the simulated gauge readings (noise and A/D included)."""
+    plant = make_standin(load_rig_dict(), seed)
+    v, o = pulse_experiment(plant)
+    gauges = StrainGauges.from_rig(RIG, np.random.default_rng(seed))
+    sa = gauges.read(o["strain_a"])
+    t = o["t"]
+    t_stick = last_motion(o)
+    assert 3.0 < t_stick < 12.0, "the hub must slide during the pulse and stick after it"
+    f_slide = dominant_hz(sa[(t > 0.5) & (t < 3.0)])
+    f_stuck = dominant_hz(sa[t > t_stick + 0.5])
+    # frequency resolution of a 2.5 s window is ~0.4 Hz raw, the padded peak is far finer;
+    # 3 % separates 1.43 from 1.0 with a wide margin
+    assert f_slide == pytest.approx(1.43, rel=0.03)
+    assert f_stuck == pytest.approx(1.00, rel=0.03)
+    assert plant.is_stuck()
+
+
+def test_nominal_law_never_sticks():
+    plant = HubBeamPlant(RIG, n_modes=5, geometry="exact")  # nominal sliding law
+    v, o = pulse_experiment(plant, T=14.0)
+    assert not o["stuck"].any()
+    t = o["t"]
+    # the hub keeps creeping: the strain still rings near the hub-free frequency, not at 1.0 Hz
+    f_late = dominant_hz(o["strain_a"][t > 8.0])
+    assert f_late > 1.25
+
+
+def test_spring_events_are_located_exactly():
+    """At break-away the spring torque equals the break-away torque; at stick the velocity is zero."""
+    m = HubBeamModel(RIG, 2)
+    f = SpringStiction(7500.0, 0.0675, RIG.coulomb, RIG.viscous, m.presliding_damping(7500.0))
+    plant = HubBeamPlant(RIG, model=m, friction=f)
+    plant.event_log = []
+    plant.reset(0.0)
+    for k in range(6000):
+        plant.advance(1.0 if k < 2000 else -0.3 if k < 2600 else 0.0, DT)
+    breaks = [e for e in plant.event_log if e[1] == "break"]
+    sticks = [e for e in plant.event_log if e[1] == "stick"]
+    assert breaks and sticks
+    for _, _, torque in breaks:
+        # the state at the located event sits on the surface k_p |theta - anchor| = tau_s
+        assert abs(torque) == pytest.approx(f.breakaway, rel=1e-6)
+    for _, _, rate in sticks:
+        # sticking happens where the hub velocity crosses zero (rates here are ~0.1 rad/s)
+        assert abs(rate) < 1e-8
+    times = [e[0] for e in plant.event_log]
+    assert times == sorted(times)
+
+
+def test_hybrid_simulation_converges_with_step():
+    """Events are located inside steps: 1 ms and 0.25 ms steps give the same trajectory."""
+    def run(dt):
+        m = HubBeamModel(RIG, 2)
+        f = SpringStiction(7500.0, 0.0675, RIG.coulomb, RIG.viscous, m.presliding_damping(7500.0))
+        p = HubBeamPlant(RIG, model=m, friction=f)
+        v = np.zeros(int(6.0 / dt))
+        v[: int(1.0 / dt)] = 1.0
+        o = simulate(p, v, dt, hub_angle=0.0)
+        return o["hub_angle"][:: int(round(DT / dt))], o["strain_a"][:: int(round(DT / dt))]
+
+    th1, s1 = run(DT)
+    th4, s4 = run(DT / 4)
+    assert np.max(np.abs(th1 - th4)) < 1e-6 * np.max(np.abs(th1))
+    assert np.max(np.abs(s1 - s4)) < 1e-3 * np.max(np.abs(s1))
+
+
+def test_simulation_is_deterministic_and_follows_the_plugin_contract():
+    a = make_standin(load_rig_dict(), 3)
+    b = make_standin(load_rig_dict(), 3)
+    for p in (a, b):
+        p.reset(0.01)
+        for k in range(500):
+            p.advance(0.5 * np.sin(k / 50), DT)
+    oa, ob = a.outputs(), b.outputs()
+    assert oa == ob
+    assert set(oa) == {"hub_angle", "strain_a", "strain_b", "spot_x", "spot_y"}
+
+
+def test_standin_friction_is_drawn_across_datasheet_ranges():
+    draws = [draw_friction(RIG, s) for s in range(200)]
+    r = np.array([d["breakaway_ratio"] for d in draws])
+    p = np.array([d["presliding"] for d in draws])
+    assert r.min() >= 1.1 and r.max() <= 1.6 and r.max() - r.min() > 0.4
+    assert p.min() >= 3e-6 and p.max() <= 30e-6 and p.max() / p.min() > 5
+
+
+def test_fitted_spring_model_reproduces_stuck_response_better_than_nominal():
+    """Acceptance (issue 2): the spring model, k_p and break-away fitted to the hysteretic
+    stand-in's readings, reproduces the strain after sticking much better than the nominal model."""
+    from hubbeam_ros.gap.stiction_fit import fit_spring_stiction, relative_rms
+
+    real = make_standin(load_rig_dict(), 5)
+    v, o = pulse_experiment(real, T=10.0)
+    g = StrainGauges.from_rig(RIG, np.random.default_rng(5))
+    s_meas = 0.5 * (g.read(o["strain_a"]) + g.read(o["strain_b"]))
+    k_stick = int(last_motion(o) / DT)
+    window = slice(k_stick, len(v))
+    fit = fit_spring_stiction(RIG, v, s_meas, window, max_evaluations=30)
+    nominal = simulate(HubBeamPlant(RIG), v, DT, hub_angle=0.0)
+    e_nom = relative_rms(0.5 * (nominal["strain_a"] + nominal["strain_b"])[window], s_meas[window])
+    print(f"after sticking: spring-model error {fit.error:.3f}, nominal error {e_nom:.3f}"
+          f" (relative RMS strain); fitted k_p {fit.k_p:.0f} N m/rad, break-away {fit.breakaway:.4f} N m")
+    assert fit.error < 0.3 * e_nom
+    assert fit.error < 0.3
