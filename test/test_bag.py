@@ -1,0 +1,476 @@
+"""Bags: written as ``ros2 bag record`` (Jazzy) writes them, read back into arrays.
+
+What is checked: round trips through MCAP and sqlite3 give back every value
+bit for bit (CDR carries float64 unchanged: tolerance 0) and every time to the
+nanosecond; independent readers (rosbags' AnyReader, the ``mcap`` library with
+CRC validation) accept the files; metadata.yaml is version 9 with the offered
+QoS the recorder would store; the generated CDR serializer is byte-equal to
+rosbags' for every type of the typestore; errors are typed and name what is
+wrong.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import string
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import Nodetype
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from hubbeam_ros.runtime import bag as B
+from hubbeam_ros.runtime import messages as M
+from hubbeam_ros.runtime.errors import (
+    BagError,
+    BagExistsError,
+    BagNotFoundError,
+    BagWriteError,
+    EmptyTopicError,
+    NotABagError,
+    TopicNotFoundError,
+    TopicTypeError,
+)
+
+MS = 1_000_000
+T0 = 1_733_990_400_000_000_000  # a wall-clock epoch, as on the rig
+N = 2500  # x 6 topics at 1 kHz: > 1 MiB of MCAP, so several chunks
+
+
+def _write_run(path: Path, storage: str = "mcap", ns: str = "/hubbeam", n: int = N, **kw) -> dict:
+    """A synthetic 1 kHz run; returns the values written, per topic."""
+    rng = np.random.default_rng(7)
+    ang = rng.normal(0, 0.1, n)
+    sa, sb = rng.normal(0, 1e-5, n), rng.normal(0, 1e-5, n)
+    x, y = rng.uniform(-5e-3, 5e-3, n), rng.uniform(-5e-3, 5e-3, n)
+    inr = rng.random(n) > 0.3
+    v = rng.uniform(-10, 10, n)
+    phases = ["idle", "coarse", "capture", "fine", "hold"]
+    with B.BagWriter(path, storage, **kw) as bag:
+        bag.add_topic(f"{ns}/encoder", M.JOINT_STATE, "sensor")
+        bag.add_topic(f"{ns}/strain", M.STRAIN_GAUGES, "sensor")
+        bag.add_topic(f"{ns}/psd", M.PSD_SPOT, "sensor")
+        bag.add_topic(f"{ns}/motor/cmd", M.MOTOR_COMMAND, "reliable")
+        bag.add_topic(f"{ns}/plant/truth", M.PLANT_TRUTH, "reliable")
+        bag.add_topic(f"{ns}/pointing/status", M.POINTING_STATUS, "latched")
+        bag.add_topic("/diagnostics", M.DIAGNOSTIC_ARRAY, "reliable")
+        bag.add_topic(f"{ns}/unused", M.MOTOR_COMMAND, "reliable")
+        for i in range(n):
+            t = T0 + i * MS
+            rec = t + 20_000  # recorded shortly after the stamp
+            bag.write(f"{ns}/encoder", M.joint_state(t, ang[i]), rec)
+            bag.write(f"{ns}/strain", M.strain_gauges(t, sa[i], sb[i]), rec)
+            bag.write(f"{ns}/psd", M.psd_spot(t, x[i], y[i], inr[i]), rec)
+            bag.write(f"{ns}/motor/cmd", M.motor_command(t, v[i]), rec)
+            bag.write(f"{ns}/plant/truth", M.plant_truth(t, ang[i], 2 * ang[i], sa[i], sb[i], x[i], y[i], i % 2 == 0), rec)
+            bag.write(f"{ns}/pointing/status",
+                      M.pointing_status(t, phases[i % 5], "d" * (i % 11), x[i], inr[i], False, ang[i], v[i], i * 1e-3), rec)
+            if i % 100 == 0:
+                bag.write("/diagnostics", M.diagnostic_array(t, [("encoder", "ok", f"tick {i}", {"i": i})]), rec)
+    return {"ang": ang, "sa": sa, "sb": sb, "x": x, "y": y, "inr": inr, "v": v, "phases": phases, "n": n}
+
+
+@pytest.fixture(scope="module", params=["mcap", "sqlite3"])
+def run(request, tmp_path_factory):
+    path = tmp_path_factory.mktemp(request.param) / "run"
+    vals = _write_run(path, request.param)
+    return path, request.param, vals
+
+
+# -- round trip -----------------------------------------------------------------------
+def test_round_trip_gives_back_every_value(run):
+    path, storage, v = run
+    n = v["n"]
+    data = B.read_bag(path)
+    assert data.storage == storage and data.namespace == "/hubbeam"
+    assert data.start_ns == T0 + 20_000  # earliest record time
+    stamps = T0 + np.arange(n, dtype=np.int64) * MS
+    for rel in ("encoder", "strain", "psd", "motor/cmd", "plant/truth", "pointing/status"):
+        td = data[rel]
+        assert len(td) == n
+        assert td.stamp_ns.dtype == np.int64 and np.array_equal(td.stamp_ns, stamps)
+        assert np.array_equal(td.record_ns, stamps + 20_000)
+        # t is relative to the bag start: stamps precede their record by 20 us
+        assert td.t[0] == pytest.approx(-20e-6, abs=1e-12) and td.t[-1] == pytest.approx((n - 1) * 1e-3 - 20e-6, abs=1e-9)
+    assert np.array_equal(data["encoder"]["position"], v["ang"])
+    assert set(data["encoder"].fields) == {"position"}
+    assert np.array_equal(data["strain"]["strain_a"], v["sa"]) and np.array_equal(data["strain"]["strain_b"], v["sb"])
+    psd = data["psd"]
+    assert np.array_equal(psd["in_range"], v["inr"]) and psd["in_range"].dtype == np.bool_
+    assert np.array_equal(psd["x"][v["inr"]], v["x"][v["inr"]]) and np.isnan(psd["x"][~v["inr"]]).all()
+    assert np.isnan(psd["y"][~v["inr"]]).all()
+    assert np.array_equal(data["motor/cmd"]["voltage"], v["v"])
+    truth = data["plant/truth"]
+    assert sorted(truth.fields) == sorted(["hub_angle", "hub_rate", "strain_a", "strain_b", "spot_x", "spot_y", "hub_stuck"])
+    assert np.array_equal(truth["hub_rate"], 2 * v["ang"]) and truth["hub_stuck"].tolist() == [i % 2 == 0 for i in range(n)]
+    status = data["pointing/status"]
+    assert status["phase"].tolist() == [v["phases"][i % 5] for i in range(n)]
+    assert status["detail"].tolist() == ["d" * (i % 11) for i in range(n)]
+    assert np.array_equal(status["phase_time"], np.arange(n) * 1e-3)
+    # a non-flat type: stamps from the header, messages on demand
+    diag = data["/diagnostics"]
+    assert len(diag) == n // 100 and diag.fields == {}
+    assert np.array_equal(diag.stamp_ns, stamps[::100])
+    assert M.diagnostic_array_values(diag.messages()[3])[1][0].message == "tick 300"
+    # every topic of the bag, the empty one included
+    assert len(data["unused"]) == 0 and data.available["/hubbeam/unused"] == M.MOTOR_COMMAND
+
+
+def test_columns_equal_the_deserialized_messages(run):
+    path, _, _ = run
+    data = B.read_bag(path, ["pointing/status", "encoder"])
+    status = data["pointing/status"]
+    msgs = status.messages()
+    for i in (0, 1, 7, 1234, len(msgs) - 1):
+        assert M.pointing_status_values(msgs[i]) == (
+            status.stamp_ns[i], status["phase"][i], status["detail"][i], status["spot_x"][i],
+            status["spot_valid"][i], status["in_spec"][i], status["hub_angle"][i], status["command"][i],
+            status["phase_time"][i])
+    enc = data["encoder"]
+    assert [M.joint_state_values(m).angle for m in enc.messages()[:50]] == enc["position"][:50].tolist()
+
+
+def test_rosbags_anyreader_reads_the_bag(run):
+    path, _, v = run
+    with AnyReader([path]) as reader:  # definitions from the bag itself
+        conns = [c for c in reader.connections if c.topic == "/hubbeam/strain"]
+        got = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+        assert reader.topics["/hubbeam/psd"].msgtype == M.PSD_SPOT
+    assert [m.strain_a for m in got] == v["sa"].tolist()
+    assert got[0].header.frame_id == "hub"
+
+
+def test_scanner_and_rosbags_reader_agree(run, monkeypatch):
+    path, storage, _ = run
+    fast = B.read_bag(path)
+    monkeypatch.setattr(B, "_mcap_files", lambda _: None)  # force rosbags' reader
+    slow = B.read_bag(path)
+    for name, td in fast.topics.items():
+        other = slow.topics[name]
+        assert np.array_equal(td.record_ns, other.record_ns) and td._raws == other._raws, name
+
+
+def test_metadata_is_jazzy_v9_with_recorded_qos(run):
+    path, storage, v = run
+    meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == storage
+    assert meta["relative_file_paths"] == [f"run.{'mcap' if storage == 'mcap' else 'db3'}"]
+    topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
+    assert topics["/hubbeam/encoder"]["message_count"] == v["n"]
+    expect = {"/hubbeam/encoder": ("best_effort", "volatile"), "/hubbeam/motor/cmd": ("reliable", "volatile"),
+              "/hubbeam/pointing/status": ("reliable", "transient_local")}
+    for name, (rel, dur) in expect.items():
+        tm = topics[name]["topic_metadata"]
+        assert tm["serialization_format"] == "cdr" and tm["type_description_hash"].startswith("RIHS01_")
+        (q,) = tm["offered_qos_profiles"]
+        assert (q["reliability"], q["durability"]) == (rel, dur)
+        # what DDS discovery reports and the Jazzy recorder stores
+        assert (q["history"], q["depth"], q["liveliness"]) == ("unknown", 0, "automatic")
+        assert q["deadline"] == q["lifespan"] == q["liveliness_lease_duration"] == {"sec": 9223372036, "nsec": 854775807}
+
+
+def test_mcap_library_reads_schemas_channels_and_crcs(tmp_path):
+    path = tmp_path / "bag"
+    v = _write_run(path, "mcap", n=3000)
+    with open(path / "bag.mcap", "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        schemas = {s.name: s for s in summary.schemas.values()}
+        assert set(schemas) == {M.JOINT_STATE, M.STRAIN_GAUGES, M.PSD_SPOT, M.MOTOR_COMMAND, M.PLANT_TRUTH,
+                                M.POINTING_STATUS, M.DIAGNOSTIC_ARRAY}
+        assert all(s.encoding == "ros2msg" for s in schemas.values())
+        assert schemas[M.PSD_SPOT].data.decode().startswith("std_msgs/Header header\nfloat64 x\nfloat64 y\nbool in_range")
+        channels = {c.topic: c for c in summary.channels.values()}
+        assert channels["/hubbeam/psd"].message_encoding == "cdr"
+        assert "reliability: best_effort" in channels["/hubbeam/psd"].metadata["offered_qos_profiles"]
+        counts = summary.statistics.channel_message_counts
+        assert counts[channels["/hubbeam/strain"].id] == 3000 and summary.statistics.chunk_count >= 2
+        assert [m.name for m in reader.iter_metadata()] == ["rosbag2"]
+        got = [M.typestore().deserialize_cdr(msg.data, M.STRAIN_GAUGES).strain_a
+               for _, _, msg in reader.iter_messages(topics=["/hubbeam/strain"])]
+    assert got == v["sa"].tolist()
+
+
+def test_mcap_indexes_point_at_their_records(tmp_path):
+    """Indexed readers (ros2 bag's C++ reader) seek by chunk and message indexes: check every offset."""
+    import struct
+
+    from mcap.records import Chunk, ChunkIndex
+    from mcap.stream_reader import StreamReader
+
+    path = tmp_path / "idx"
+    _write_run(path, "mcap", n=3000)
+    raw = (path / "idx.mcap").read_bytes()
+    with open(path / "idx.mcap", "rb") as f:
+        records = list(StreamReader(f, emit_chunks=True, validate_crcs=True).records)
+    chunks = [r for r in records if isinstance(r, Chunk)]
+    index = [r for r in records if isinstance(r, ChunkIndex)]
+    assert len(chunks) == len(index) >= 2
+    checked = 0
+    for ci, chunk in zip(index, chunks):
+        assert raw[ci.chunk_start_offset] == 0x06
+        assert struct.unpack_from("<Q", raw, ci.chunk_start_offset + 1)[0] + 9 == ci.chunk_length
+        assert (ci.message_start_time, ci.message_end_time) == (chunk.message_start_time, chunk.message_end_time)
+        for cid, off in ci.message_index_offsets.items():
+            assert raw[off] == 0x07
+            ch, nbytes = struct.unpack_from("<HI", raw, off + 9)
+            assert ch == cid
+            for log_time, offset in struct.iter_unpack("<QQ", raw[off + 15 : off + 15 + nbytes]):
+                assert chunk.data[offset] == 0x05
+                ch, _seq, t = struct.unpack_from("<HIQ", chunk.data, offset + 9)
+                assert (ch, t) == (cid, log_time)
+                assert chunk.message_start_time <= t <= chunk.message_end_time
+                checked += 1
+    assert checked == 3000 * 6 + 30  # every message of every channel (30 diagnostics)
+
+
+def test_zstd_chunks_round_trip(tmp_path):
+    path = tmp_path / "z"
+    v = _write_run(path, "mcap", n=500, compression="zstd")
+    assert np.array_equal(B.read_bag(path, ["motor/cmd"])["motor/cmd"]["voltage"], v["v"])
+    with open(path / "z.mcap", "rb") as f:
+        assert sum(1 for _ in make_reader(f, validate_crcs=True).iter_messages(topics=["/hubbeam/psd"])) == 500
+    with AnyReader([path]) as reader:
+        assert reader.topics["/hubbeam/psd"].msgcount == 500
+
+
+@pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
+def test_mcap_from_another_writer_reads_the_same(tmp_path, compression):
+    """The same bag re-written by the mcap library (its chunking, lz4/zstd) reads identically."""
+    from mcap.writer import CompressionType, Writer
+
+    src = tmp_path / "src"
+    _write_run(src, "mcap", n=400)
+    dst = tmp_path / "dst"
+    dst.mkdir()
+    (dst / "metadata.yaml").write_text((src / "metadata.yaml").read_text().replace("src.mcap", "dst.mcap"))
+    with open(src / "src.mcap", "rb") as f, open(dst / "dst.mcap", "wb") as g:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        w = Writer(g, chunk_size=64 * 1024, compression=CompressionType[compression.upper()])
+        w.start(profile="ros2", library="mcap-python")
+        for s in summary.schemas.values():
+            assert w.register_schema(s.name, s.encoding, s.data) == s.id
+        for c in summary.channels.values():
+            assert w.register_channel(c.topic, c.message_encoding, c.schema_id, c.metadata) == c.id
+        for _, ch, msg in reader.iter_messages(log_time_order=False):
+            w.add_message(ch.id, msg.log_time, msg.data, msg.publish_time)
+        w.finish()
+    a, b = B.read_bag(src), B.read_bag(dst)
+    for name, td in a.topics.items():
+        assert np.array_equal(td.record_ns, b.topics[name].record_ns) and td._raws == b.topics[name]._raws, name
+
+
+def test_fdds_style_trailing_padding_is_read(tmp_path):
+    """RMWs pad the CDR payload to 4 bytes; the reader tolerates up to 3 bytes."""
+    path = tmp_path / "pad"
+    ser = B.cdr_serializer(M.PSD_SPOT)
+    raw = ser(M.psd_spot(5, 1e-3, 2e-3, True))
+    assert len(raw) % 4 == 1
+    with B.BagWriter(path) as bag:
+        bag.add_topic("/hubbeam/psd", M.PSD_SPOT, "sensor")
+        bag.write_raw("/hubbeam/psd", raw + b"\x00\x00\x00", 5)
+        bag.write_raw("/hubbeam/psd", raw, 6)
+    psd = B.read_bag(path, ["psd"])["psd"]
+    assert psd["x"].tolist() == [1e-3, 1e-3] and psd["in_range"].tolist() == [True, True]
+
+
+# -- namespaces and type definitions ----------------------------------------------------
+def test_namespaced_topics(tmp_path):
+    path = tmp_path / "ns"
+    v = _write_run(path, "mcap", ns="/bench1/hubbeam", n=50)
+    data = B.read_bag(path, ["encoder", "psd"], namespace="/bench1/hubbeam")
+    assert np.array_equal(data["encoder"]["position"], v["ang"])
+    assert B.read_bag(path, ["strain"], namespace=None).namespace == "/bench1/hubbeam"
+    with pytest.raises(TopicNotFoundError, match=r"namespace='/bench1/hubbeam'"):
+        B.read_bag(path, ["encoder"])
+
+
+def test_types_unknown_or_changed_come_from_the_bag(tmp_path):
+    """A bag recorded with another definition of a type is read with that definition."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(M.interface_types())
+    store.register(get_types_from_msg("std_msgs/Header header\nfloat64 level\nstring note", "lab_msgs/msg/Extra"))
+    # a PlantTruth from a different version of the package (one more field)
+    old = get_typestore(Stores.ROS2_JAZZY)
+    text = (M.msg_defs_dir() / "msg" / "PlantTruth.msg").read_text() + "float64 motor_current\n"
+    old.register(get_types_from_msg(text, M.PLANT_TRUTH))
+    path = tmp_path / "foreign"
+    with B.BagWriter(path, typestore=store) as bag:
+        bag.add_topic("/lab/extra", "lab_msgs/msg/Extra")
+        Extra, Header, Time = (store.types[t] for t in ("lab_msgs/msg/Extra", M.HEADER, M.TIME))
+        bag.write("/lab/extra", Extra(Header(Time(1, 2), "x"), 0.5, "hello"), 10)
+    path2 = tmp_path / "old"
+    with B.BagWriter(path2, typestore=old) as bag:
+        bag.add_topic("/hubbeam/plant/truth", M.PLANT_TRUTH)
+        cls = old.types[M.PLANT_TRUTH]
+        bag.write("/hubbeam/plant/truth", cls(old.types[M.HEADER](old.types[M.TIME](0, 5), ""), *[1.0] * 6, True, 2.5), 5)
+    extra = B.read_bag(path)["/lab/extra"]
+    assert extra["level"].tolist() == [0.5] and extra["note"].tolist() == ["hello"]
+    assert extra.stamp_ns.tolist() == [1_000_000_002]
+    truth = B.read_bag(path2, ["plant/truth"])["plant/truth"]
+    assert truth["motor_current"].tolist() == [2.5] and truth["hub_stuck"].tolist() == [True]
+
+
+# -- errors -------------------------------------------------------------------------
+def test_read_errors_are_typed_and_actionable(run, tmp_path):
+    path, _, _ = run
+    with pytest.raises(BagNotFoundError):
+        B.read_bag(tmp_path / "nope")
+    assert issubclass(BagNotFoundError, FileNotFoundError)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(NotABagError, match="no metadata.yaml"):
+        B.read_bag(tmp_path / "empty")
+    (tmp_path / "lost").mkdir()
+    (tmp_path / "lost" / "lost.mcap").write_bytes(b"x")
+    with pytest.raises(NotABagError, match="ros2 bag reindex"):
+        B.read_bag(tmp_path / "lost")
+    with pytest.raises(TopicNotFoundError) as err:
+        B.read_bag(path, ["fine/cmd"])
+    assert "/hubbeam/fine/cmd" in str(err.value) and "/hubbeam/encoder [sensor_msgs/msg/JointState]" in str(err.value)
+    with pytest.raises(EmptyTopicError, match="/hubbeam/unused"):
+        B.read_bag(path, ["unused"])
+    # a bag file inside a bag directory is accepted for the directory
+    storage_file = next(p for p in path.iterdir() if p.name != "metadata.yaml")
+    assert len(B.read_bag(storage_file, ["strain"])["strain"]) > 0
+
+
+def test_wrong_type_says_expected_and_found(tmp_path):
+    path = tmp_path / "wrong"
+    with B.BagWriter(path) as bag:
+        bag.add_topic("/hubbeam/motor/cmd", "std_msgs/msg/Float64")
+        bag.write("/hubbeam/motor/cmd", M.msgclass("std_msgs/msg/Float64")(1.0), 1)
+    with pytest.raises(TopicTypeError, match="has type std_msgs/msg/Float64, expected hubbeam_msgs/msg/MotorCommand"):
+        B.read_bag(path, ["motor/cmd"])
+    assert B.read_bag(path, ["motor/cmd"], check_types=False)["motor/cmd"]["data"].tolist() == [1.0]
+
+
+def test_writer_refuses_to_overwrite(tmp_path):
+    path = tmp_path / "bag"
+    _write_run(path, n=3)
+    with pytest.raises(BagExistsError, match="overwrite=True"):
+        B.BagWriter(path).open()
+    _write_run(path, n=4, overwrite=True)  # a bag directory may be replaced
+    assert len(B.read_bag(path, ["strain"])["strain"]) == 4
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "thesis.tex").write_text("precious")
+    with pytest.raises(BagExistsError, match="not bag files.*thesis.tex"):
+        B.BagWriter(other, overwrite=True).open()
+    assert (other / "thesis.tex").read_text() == "precious"
+
+
+def test_write_errors(tmp_path):
+    with B.BagWriter(tmp_path / "w", "sqlite3") as bag:
+        bag.add_topic("/hubbeam/strain", M.STRAIN_GAUGES, "sensor")
+        bag.add_topic("/hubbeam/strain", M.STRAIN_GAUGES, "sensor")  # idempotent
+        with pytest.raises(BagWriteError, match="added as hubbeam_msgs/msg/StrainGauges"):
+            bag.add_topic("/hubbeam/strain", M.PSD_SPOT)
+        with pytest.raises(BagWriteError, match=r"not added.*added: /hubbeam/strain"):
+            bag.write("/hubbeam/psd", M.psd_spot(1, 0, 0, True), 1)
+        with pytest.raises(BagWriteError, match="records hubbeam_msgs/msg/StrainGauges, got hubbeam_msgs/msg/PsdSpot"):
+            bag.write("/hubbeam/strain", M.psd_spot(1, 0, 0, True), 1)
+        with pytest.raises(BagWriteError, match="absolute"):
+            bag.add_topic("strain", M.STRAIN_GAUGES)
+        with pytest.raises(BagWriteError, match="unknown QoS"):
+            bag.add_topic("/x", M.STRAIN_GAUGES, "fast")
+        with pytest.raises(BagWriteError, match="unknown message type"):
+            bag.add_topic("/x", "nope_msgs/msg/Nope")
+        bag.write("/hubbeam/strain", M.strain_gauges(1, 0.5, 0.25), 1)
+    with pytest.raises(BagWriteError, match="not open"):
+        bag.write("/hubbeam/strain", M.strain_gauges(1, 0.5, 0.25), 1)
+    with pytest.raises(BagError, match="storage"):
+        B.BagWriter(tmp_path / "x", "rosbag1")
+
+
+def test_exception_aborts_the_bag(tmp_path):
+    path = tmp_path / "aborted"
+    with pytest.raises(RuntimeError):
+        with B.BagWriter(path) as bag:
+            bag.add_topic("/hubbeam/strain", M.STRAIN_GAUGES)
+            bag.write("/hubbeam/strain", M.strain_gauges(1, 0.5, 0.25), 1)
+            raise RuntimeError("node crashed")
+    assert not (path / "metadata.yaml").exists()
+    with pytest.raises(NotABagError):
+        B.read_bag(path)
+
+
+# -- the generated serializer against rosbags', for every type ----------------------------
+_INTS = {"byte": (-128, 127), "char": (0, 255), "int8": (-128, 127), "uint8": (0, 255), "int16": (-2**15, 2**15 - 1),
+         "uint16": (0, 2**16 - 1), "int32": (-2**31, 2**31 - 1), "uint32": (0, 2**32 - 1),
+         "int64": (-2**63, 2**63 - 1), "uint64": (0, 2**64 - 1)}
+
+
+def _sample(store, msgtype: str, rnd: random.Random):
+    """A message of ``msgtype`` with random values, strings and sequence lengths."""
+    def value(desc):
+        kind = desc[0]
+        if kind == Nodetype.NAME:
+            return _sample(store, desc[1], rnd)
+        if kind == Nodetype.BASE:
+            typ = desc[1][0]
+            if typ == "string":
+                return "".join(rnd.choices(string.ascii_letters, k=rnd.randint(0, 9)))
+            if typ == "bool":
+                return rnd.random() < 0.5
+            if typ in ("float32", "float64"):
+                return float(np.float32(rnd.uniform(-1e3, 1e3))) if typ == "float32" else rnd.uniform(-1e3, 1e3)
+            return rnd.randint(*_INTS[typ])
+        sub, length = desc[1]
+        count = length if kind == Nodetype.ARRAY else rnd.randint(0, 3)
+        if sub[0] == Nodetype.BASE and sub[1][0] != "string":
+            typ = sub[1][0]
+            dt = B._PRIM[typ][2]
+            if typ in ("float32", "float64"):
+                return np.array([rnd.uniform(-1e3, 1e3) for _ in range(count)], dtype=dt)
+            if typ == "bool":
+                return np.array([rnd.random() < 0.5 for _ in range(count)], dtype=dt)
+            lo, hi = _INTS[typ]
+            return np.array([rnd.randint(lo, hi) for _ in range(count)], dtype=dt)
+        return [value(sub) for _ in range(count)]
+
+    fields = store.get_msgdef(msgtype).fields
+    return store.types[msgtype](*[value(desc) for _, desc in fields])
+
+
+def test_generated_serializer_is_byte_equal_to_rosbags_for_every_type():
+    store = M.typestore()
+    rnd = random.Random(3)
+    generated = 0
+    for msgtype in sorted(store.fielddefs):
+        ser = B.cdr_serializer(msgtype, store)
+        generated += hasattr(ser, "source")
+        for _ in range(3):  # different string/sequence lengths exercise the alignment
+            msg = _sample(store, msgtype, rnd)
+            assert ser(msg) == bytes(store.serialize_cdr(msg, msgtype, little_endian=True)), msgtype
+    assert generated > 100  # most Jazzy types are flat
+    assert hasattr(B.cdr_serializer(M.JOINT_STATE), "source") and not hasattr(B.cdr_serializer(M.DIAGNOSTIC_ARRAY), "source")
+
+
+def test_generated_serializer_accepts_lists_and_checks_array_length():
+    store = M.typestore()
+    ser = B.cdr_serializer(M.JOINT_STATE, store)
+    msg = M.joint_state(3, 0.5)
+    as_list = M.joint_state(3, 0.5)
+    as_list.position = [0.5]
+    assert ser(as_list) == ser(msg)
+    imu = _sample(store, "sensor_msgs/msg/Imu", random.Random(1))
+    imu.orientation_covariance = np.zeros(8)
+    with pytest.raises(ValueError, match="array of 9 expected"):
+        B.cdr_serializer("sensor_msgs/msg/Imu", store)(imu)
+
+
+def test_stamp_and_t_for_types_without_header(tmp_path):
+    path = tmp_path / "nohdr"
+    with B.BagWriter(path) as bag:
+        bag.add_topic("/hubbeam/gain", "std_msgs/msg/Float64")
+        for i in range(3):
+            bag.write("/hubbeam/gain", M.msgclass("std_msgs/msg/Float64")(float(i)), 5 * MS + i * MS)
+    td = B.read_bag(path, ["gain"])["gain"]
+    assert td.stamp_ns.tolist() == td.record_ns.tolist() == [5 * MS, 6 * MS, 7 * MS]
+    assert td.t.tolist() == [0.0, 1e-3, 2e-3] and math.isclose(B.read_bag(path).duration_s, 2e-3)
