@@ -30,6 +30,7 @@ __all__ = [
     "Publish",
     "NodeComponent",
     "ParameterError",
+    "rig_for",
     "QOS_SENSOR",
     "QOS_RELIABLE",
     "QOS_LATCHED",
@@ -71,6 +72,19 @@ class ServicePort:
     name: str
     srvtype: str
 
+
+def rig_for(params: Mapping[str, Any]):
+    """The rig of a node: ``params['rig_file']`` or the package's ``config/rig.yaml`` (cached)."""
+    from ..rig import load_rig
+
+    path = params.get("rig_file", "") or None
+    key = str(path)
+    if key not in _RIGS:
+        _RIGS[key] = load_rig(path)
+    return _RIGS[key]
+
+
+_RIGS: dict[str, Any] = {}
 
 #: What a callback returns: ``(topic, message)`` pairs to publish, in order.
 Publish = list[tuple[str, Any]]

@@ -289,6 +289,16 @@ class HubBeamModel:
         """Rows (2, ndof) mapping displacements to strain_a, strain_b."""
         return self.Cq[1:3]
 
+    def deflection_from_strain(self, strain: float, x: float) -> tuple[float, float]:
+        """Quasi-static estimate of a beam's deflection and slope at ``x`` from its root strain.
+
+        Assumes the beam bends in its first mode (the mode that dominates the
+        static and low-frequency shape): ``q_1 = strain / ((h/2) phi_1''(x_g))``,
+        ``w(x) = phi_1(x) q_1``. For display (TF frames), not for control.
+        """
+        q1 = strain / (0.5 * self.rig.h * self.ddphi_g[0])
+        return float(self.beam.shape(x)[0] * q1), float(self.beam.shape(x, 1)[0] * q1)
+
     def tip_deflection(self, q: np.ndarray) -> tuple[float, float, float, float]:
         """(w_A(x_d), w_A'(x_d), w_B(x_d), w_B'(x_d)) from the displacement vector."""
         n = self.n_modes

@@ -31,6 +31,12 @@ __all__ = [
 
 def quantize(value, lsb: float, full_scale: float | None = None):
     """Round to the nearest A/D level (mid-tread); clip to +/- full scale if given."""
+    if isinstance(value, float):  # the drivers' 1 kHz path: no numpy on scalars
+        q = round(value / lsb) * lsb if math.isfinite(value) else value
+        if full_scale is not None:
+            top = math.floor(full_scale / lsb - 1e-9) * lsb
+            q = min(max(q, -full_scale), top)
+        return q
     q = np.round(np.asarray(value, dtype=float) / lsb) * lsb
     if full_scale is not None:
         top = math.floor(full_scale / lsb - 1e-9) * lsb  # largest code below +FS
@@ -94,6 +100,14 @@ class Psd:
         return np.hypot(x, y) <= self.radius
 
     def read(self, x, y):
+        if isinstance(x, float) and isinstance(y, float):
+            ok = math.hypot(x, y) <= self.radius
+            if not ok:
+                return math.nan, math.nan, False
+            if self.rng is not None and self.noise_rms > 0:
+                nx, ny = self.rng.standard_normal(2).tolist()
+                x, y = x + self.noise_rms * nx, y + self.noise_rms * ny
+            return quantize(x, self.lsb, self.full_scale), quantize(y, self.lsb, self.full_scale), True
         xa = np.asarray(x, dtype=float)
         ya = np.asarray(y, dtype=float)
         ok = self.in_range(xa, ya)

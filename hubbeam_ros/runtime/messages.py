@@ -58,6 +58,9 @@ __all__ = [
     "DIAGNOSTIC_ARRAY",
     "DIAGNOSTIC_STATUS",
     "KEY_VALUE",
+    "TF_MESSAGE",
+    "tf_message",
+    "tf_message_values",
     "POINT_SRV",
     "POINT_REQUEST",
     "POINT_RESPONSE",
@@ -123,6 +126,7 @@ POINTING_STATUS = "hubbeam_msgs/msg/PointingStatus"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 DIAGNOSTIC_STATUS = "diagnostic_msgs/msg/DiagnosticStatus"
 KEY_VALUE = "diagnostic_msgs/msg/KeyValue"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 POINT_SRV = "hubbeam_msgs/srv/Point"
 POINT_REQUEST = POINT_SRV + "_Request"
 POINT_RESPONSE = POINT_SRV + "_Response"
@@ -634,6 +638,31 @@ def diagnostic_array_values(msg: Any) -> tuple[int, list[DiagnosticValues]]:
         DiagnosticValues(s.name, int(s.level), s.message, s.hardware_id, {kv.key: kv.value for kv in s.values})
         for s in msg.status
     ]
+
+
+# -- tf2_msgs/TFMessage (/tf) --------------------------------------------------------
+def tf_message(stamp_ns: int, transforms: Iterable[tuple[str, str, float, float, float]]) -> Any:
+    """``tf2_msgs/msg/TFMessage`` of planar transforms ``(parent, child, x, y, yaw)``.
+
+    Each becomes a ``geometry_msgs/TransformStamped`` in the horizontal plane:
+    translation ``(x, y, 0)`` m, rotation ``yaw`` rad about z.
+    """
+    types = typestore().types
+    TS = types["geometry_msgs/msg/TransformStamped"]
+    Tr = types["geometry_msgs/msg/Transform"]
+    V3 = types["geometry_msgs/msg/Vector3"]
+    Q = types["geometry_msgs/msg/Quaternion"]
+    out = []
+    for parent, child, x, y, yaw in transforms:
+        out.append(TS(header(stamp_ns, parent), child,
+                      Tr(V3(float(x), float(y), 0.0), Q(0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)))))
+    return types[TF_MESSAGE](out)
+
+
+def tf_message_values(msg: Any) -> list[tuple[str, str, float, float, float]]:
+    """``[(parent, child, x, y, yaw), ...]`` of a planar TFMessage."""
+    return [(t.header.frame_id, t.child_frame_id, t.transform.translation.x, t.transform.translation.y,
+             2.0 * math.atan2(t.transform.rotation.z, t.transform.rotation.w)) for t in msg.transforms]
 
 
 # -- services ----------------------------------------------------------------------

@@ -1,0 +1,240 @@
+"""The embedded runtime: the node graph in one process, on a simulated clock.
+
+The same node components that run under rclpy on the bench run here with no
+ROS: one process, one integer-nanosecond clock that jumps from timer to
+timer (so the graph runs as fast as the CPU allows), and synchronous,
+deterministic message delivery:
+
+* timers fire in time order; at equal times, in the order the components
+  were added;
+* a published message is recorded (if a recorder is attached) at the current
+  time, then delivered to each subscriber in the order they were added; what
+  those callbacks publish is queued behind it (breadth first), so one timer
+  tick settles completely before the clock moves on.
+
+For a seed, a run is bit-for-bit repeatable. Per-callback CPU costs can be
+collected (``profile=True``) to show that each node's 1 kHz callback fits in
+its period under rclpy.
+
+Topic names resolve as in ROS: a relative port name goes under the
+namespace (default ``/hubbeam``), an absolute one stays; ``remap`` maps
+resolved names to others.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from ..nodes.base import NodeComponent, Port
+from .errors import HubbeamError
+
+__all__ = ["EmbeddedRuntime", "GraphError", "CallStats"]
+
+
+class GraphError(HubbeamError):
+    """The node graph is mis-wired: an undeclared publication, a type clash, an unknown node."""
+
+
+def resolve_name(topic: str, namespace: str) -> str:
+    if topic.startswith("/"):
+        return topic
+    ns = namespace.rstrip("/")
+    return f"{ns}/{topic}" if ns else f"/{topic}"
+
+
+@dataclass
+class CallStats:
+    """CPU cost of one component's callbacks, in nanoseconds per call."""
+
+    samples: dict[str, list[int]] = field(default_factory=dict)
+
+    def add(self, kind: str, ns: int) -> None:
+        self.samples.setdefault(kind, []).append(ns)
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        out = {}
+        for kind, s in self.samples.items():
+            a = np.asarray(s, dtype=float) * 1e-3
+            out[kind] = {"calls": len(a), "median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)),
+                         "max_us": float(a.max())}
+        return out
+
+
+class _Node:
+    def __init__(self, comp: NodeComponent, name: str, order: int) -> None:
+        self.comp = comp
+        self.name = name
+        self.order = order
+        self.pubs: dict[str, Port] = {}
+        self.stats = CallStats()
+
+
+class EmbeddedRuntime:
+    """Host node components in one process on a simulated clock.
+
+    Parameters
+    ----------
+    namespace : str
+        Namespace for relative topic names (default ``/hubbeam``).
+    recorder : BagWriter, optional
+        Every published message is recorded at its publication time.
+    remap : mapping, optional
+        Resolved topic name -> new name.
+    start_ns : int
+        Clock at start (ns).
+    profile : bool
+        Collect per-callback CPU costs (:meth:`stats`).
+    """
+
+    def __init__(
+        self,
+        *,
+        namespace: str = "/hubbeam",
+        recorder: Any = None,
+        remap: Mapping[str, str] | None = None,
+        start_ns: int = 0,
+        profile: bool = False,
+    ) -> None:
+        self.namespace = namespace if namespace.startswith("/") else "/" + namespace
+        self.recorder = recorder
+        self.remap = dict(remap or {})
+        self.now = int(start_ns)
+        self.profile = profile
+        self._nodes: dict[str, _Node] = {}
+        self._subs: dict[str, list[tuple[_Node, Callable[[Any, int], list]]]] = {}
+        self._types: dict[str, str] = {}
+        self._timers: list[tuple[int, int, str]] = []
+        self._periods: dict[str, int] = {}
+        self._queue: deque[tuple[str, str, Any]] = deque()
+        self.published = 0
+        self._taps: dict[str, list[Callable[[Any, int], None]]] = {}
+
+    # -- wiring --------------------------------------------------------------------
+    def resolve(self, topic: str) -> str:
+        full = resolve_name(topic, self.namespace)
+        return self.remap.get(full, full)
+
+    def add(self, comp: NodeComponent, name: str | None = None) -> NodeComponent:
+        """Add a component; its subscriptions, publications and timer take effect at once."""
+        name = name or comp.node_name
+        if name in self._nodes:
+            raise GraphError(f"a node named '{name}' is already in the graph")
+        node = _Node(comp, name, len(self._nodes))
+        self._nodes[name] = node
+        for p in comp.publishes:
+            full = self.resolve(p.topic)
+            self._declare(full, p.msgtype, name)
+            node.pubs[full] = p
+            if self.recorder is not None and full not in self.recorder.topics:
+                self.recorder.add_topic(full, p.msgtype, qos=p.qos)
+        handlers = comp.handlers()
+        for p in comp.subscribes:
+            full = self.resolve(p.topic)
+            self._declare(full, p.msgtype, name)
+            self._subs.setdefault(full, []).append((node, handlers[p.topic]))
+        period = comp.period
+        if period is not None:
+            if not period > 0:
+                raise GraphError(f"node '{name}' has a non-positive timer period {period}")
+            pns = int(round(period * 1e9))
+            self._periods[name] = pns
+            heapq.heappush(self._timers, (self.now + pns, node.order, name))
+        return comp
+
+    def _declare(self, full: str, msgtype: str, who: str) -> None:
+        have = self._types.setdefault(full, msgtype)
+        if have != msgtype:
+            raise GraphError(f"topic {full} is {have} elsewhere, but node '{who}' uses it as {msgtype}")
+
+    def tap(self, topic: str, fn: Callable[[Any, int], None]) -> None:
+        """Watch a topic from outside the graph (tests, summaries): ``fn(msg, now)``."""
+        self._taps.setdefault(self.resolve(topic), []).append(fn)
+
+    def node(self, name: str) -> NodeComponent:
+        try:
+            return self._nodes[name].comp
+        except KeyError:
+            raise GraphError(f"no node '{name}' in the graph; nodes: {', '.join(self._nodes)}") from None
+
+    @property
+    def topics(self) -> dict[str, str]:
+        return dict(self._types)
+
+    # -- running -------------------------------------------------------------------
+    def _emit(self, node: _Node, outputs: list) -> None:
+        for topic, msg in outputs:
+            full = self.resolve(topic)
+            if full not in node.pubs:
+                raise GraphError(
+                    f"node '{node.name}' published on {full}, which it did not declare; declared: {', '.join(node.pubs)}"
+                )
+            self._queue.append((full, node.name, msg))
+
+    def _deliver(self) -> None:
+        q = self._queue
+        rec = self.recorder
+        prof = self.profile
+        while q:
+            full, _, msg = q.popleft()
+            self.published += 1
+            if rec is not None:
+                rec.write(full, msg, self.now)
+            for fn in self._taps.get(full, ()):
+                fn(msg, self.now)
+            for node, handler in self._subs.get(full, ()):
+                if prof:
+                    t0 = time.perf_counter_ns()
+                    out = handler(msg, self.now)
+                    node.stats.add("message:" + full, time.perf_counter_ns() - t0)
+                else:
+                    out = handler(msg, self.now)
+                if out:
+                    self._emit(node, out)
+
+    def run_until(self, t_end_ns: int, progress: Callable[[int], None] | None = None, progress_every_ns: int = 1_000_000_000) -> None:
+        """Fire every timer due up to and including ``t_end_ns``."""
+        timers = self._timers
+        next_report = self.now + progress_every_ns
+        prof = self.profile
+        while timers and timers[0][0] <= t_end_ns:
+            t, order, name = heapq.heappop(timers)
+            self.now = t
+            node = self._nodes[name]
+            if prof:
+                t0 = time.perf_counter_ns()
+                out = node.comp.on_timer(t)
+                node.stats.add("timer", time.perf_counter_ns() - t0)
+            else:
+                out = node.comp.on_timer(t)
+            if out:
+                self._emit(node, out)
+            self._deliver()
+            heapq.heappush(timers, (t + self._periods[name], order, name))
+            if progress is not None and t >= next_report:
+                progress(t)
+                next_report += progress_every_ns
+        self.now = max(self.now, t_end_ns)
+
+    def call(self, node_name: str, service: str, request: Any) -> Any:
+        """Call a node's service now; what the node publishes in response is delivered at once."""
+        comp = self.node(node_name)
+        names = {s.name for s in comp.services}
+        if service not in names:
+            raise GraphError(f"node '{node_name}' offers no service '{service}'; it offers: {', '.join(sorted(names)) or 'none'}")
+        resp = comp.on_service(service, request, self.now)
+        self._deliver()
+        return resp
+
+    def set_parameters(self, node_name: str, changes: Mapping[str, Any]) -> None:
+        """Change parameters at run time, validated by the node (raises ParameterError)."""
+        self.node(node_name).set_parameters(changes)
+
+    def stats(self) -> dict[str, dict[str, dict[str, float]]]:
+        """Per node, per callback kind: calls, median, 99th percentile and max CPU cost (us)."""
+        return {name: n.stats.summary() for name, n in self._nodes.items() if n.stats.samples}

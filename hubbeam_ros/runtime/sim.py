@@ -1,0 +1,156 @@
+"""``hubbeam sim``: the whole node graph on the embedded runtime, recorded to a bag.
+
+Builds every node of :data:`hubbeam_ros.nodes.graph.GRAPH` from its parameter
+file (``config/<node>.yaml``), applies the run's overrides (seed, initial
+angle, plant plug-in), runs the graph on the simulated clock, records every
+topic to a rosbag2 bag, and scores the run from the plant's truth with
+:func:`hubbeam_ros.control.closed_loop.summarize` (the contract's JSON keys).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from ..nodes.graph import GRAPH, component_class
+from .embedded import EmbeddedRuntime
+from .messages import plant_truth_values, pointing_status_values
+
+__all__ = ["SimResult", "run_sim", "DRIVERS"]
+
+DRIVERS = ("encoder_driver", "strain_driver", "psd_driver")
+
+
+@dataclass
+class SimResult:
+    summary: dict[str, Any]
+    t: np.ndarray
+    spot: np.ndarray
+    phases: list[str]
+    timeline: list[tuple[float, str, str]]
+    cpu_s: float
+    stats: dict[str, Any] = field(default_factory=dict)
+    bag: str | None = None
+
+    @property
+    def realtime_ratio(self) -> float:
+        return float(self.summary["duration_s"] / self.cpu_s) if self.cpu_s > 0 else math.inf
+
+
+def run_overrides(seed: int, initial_angle: float | None, plant: str | None) -> dict[str, dict[str, Any]]:
+    """Per-node parameter overrides for one run."""
+    o: dict[str, dict[str, Any]] = {"plant_sim": {"seed": int(seed)}}
+    for d in DRIVERS:
+        o[d] = {"seed": int(seed)}
+    if initial_angle is not None:
+        o["plant_sim"]["initial_angle"] = float(initial_angle)
+    if plant:
+        o["plant_sim"]["plant"] = plant
+    return o
+
+
+def build_graph(runtime: EmbeddedRuntime, overrides: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+    overrides = overrides or {}
+    for node in GRAPH:
+        cls = component_class(node)
+        runtime.add(cls(dict(overrides.get(node.name, {}))), node.name)
+
+
+def run_sim(
+    *,
+    seed: int = 0,
+    duration: float = 30.0,
+    initial_angle: float | None = None,
+    plant: str | None = None,
+    out: str | Path | None = None,
+    storage: str = "mcap",
+    overwrite: bool = False,
+    node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    progress: Callable[[float, float], None] | None = None,
+    profile: bool = False,
+) -> SimResult:
+    """Run the graph for ``duration`` seconds; record to ``out`` if given.
+
+    ``node_overrides`` adds per-node parameter overrides (``{'fine_controller':
+    {'design_model': 'nominal'}}``) on top of the run's own.
+    """
+    from ..control.closed_loop import summarize
+    from ..rig import load_rig
+
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"--duration must be a positive number of seconds, got {duration}")
+    ov = run_overrides(seed, initial_angle, plant)
+    for k, v in (node_overrides or {}).items():
+        ov.setdefault(k, {}).update(v)
+    rig = load_rig()
+    recorder = None
+    if out is not None:
+        from .bag import BagWriter
+
+        recorder = BagWriter(out, storage=storage, overwrite=overwrite,
+                             custom_data={"hubbeam.seed": str(seed), "hubbeam.tool": "hubbeam sim"})
+        recorder.open()
+    t_list: list[float] = []
+    spot_list: list[float] = []
+    phase_now = ["idle"]
+    phases: list[str] = []
+    timeline: list[tuple[float, str, str]] = []
+
+    def on_truth(msg: Any, now: int) -> None:
+        v = plant_truth_values(msg)
+        t_list.append(v.stamp_ns * 1e-9)
+        spot_list.append(v.spot_x)
+        phases.append(phase_now[0])
+
+    def on_status(msg: Any, now: int) -> None:
+        v = pointing_status_values(msg)
+        if v.phase != phase_now[0]:
+            timeline.append((now * 1e-9, v.phase, v.detail))
+            phase_now[0] = v.phase
+
+    rt = EmbeddedRuntime(recorder=recorder, profile=profile)
+    try:
+        build_graph(rt, ov)
+        rt.tap("plant/truth", on_truth)
+        rt.tap("pointing/status", on_status)
+        end_ns = int(round(duration * 1e9))
+        cb = (lambda now: progress(now * 1e-9, duration)) if progress else None
+        c0 = time.process_time()
+        rt.run_until(end_ns, progress=cb)
+        cpu = time.process_time() - c0
+    except BaseException:
+        if recorder is not None:
+            recorder.abort()
+        raise
+    if recorder is not None:
+        recorder.close()
+    t = np.asarray(t_list)
+    spot = np.asarray(spot_list)
+    # the phase a sample belongs to is the one the status reported after it; the last status wins
+    if phases:
+        phases[-1] = phase_now[0]
+    summary = dict(summarize(t, spot, phases, rig))
+    summary.update({
+        "seed": int(seed),
+        "duration_s": float(duration),
+        "initial_angle": float(rt.node("plant_sim").params["initial_angle"]),
+        "plant": rt.node("plant_sim").params["plant"],
+        "bag": str(out) if out is not None else None,
+        "phase_timeline": [{"t": round(tt, 4), "phase": ph, "detail": d} for tt, ph, d in timeline],
+        "cpu_s": round(cpu, 3),
+        "realtime_ratio": round(duration / cpu, 2) if cpu > 0 else None,
+        "messages": rt.published,
+    })
+    return SimResult(summary, t, spot, phases, timeline, cpu, rt.stats() if profile else {}, str(out) if out else None)
+
+
+def print_progress(t: float, duration: float) -> None:
+    """A one-line progress report on stderr."""
+    print(f"\rhubbeam sim: {t:6.1f} / {duration:.1f} s simulated", end="" if t < duration else "\n",
+          file=sys.stderr, flush=True)
