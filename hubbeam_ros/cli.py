@@ -35,6 +35,108 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_sets(items: Sequence[str]) -> dict[str, dict[str, object]]:
+    """``--set NODE.PARAM=VALUE`` (VALUE as YAML: 1.5, true, text) into per-node overrides."""
+    import yaml
+
+    out: dict[str, dict[str, object]] = {}
+    for item in items:
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise ValueError(f"--set wants NODE.PARAM=VALUE (e.g. fine_controller.design_model=nominal), got {item!r}")
+        key, val = item.split("=", 1)
+        node, param = key.split(".", 1)
+        out.setdefault(node, {})[param] = yaml.safe_load(val)
+    return out
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .rig import load_rig
+    from .runtime.sim import print_progress, run_sim
+
+    out = Path(args.out)
+    res = run_sim(
+        seed=args.seed, duration=args.duration, initial_angle=args.initial_angle, plant=args.plant,
+        out=out, storage=args.storage, overwrite=args.overwrite, node_overrides=_parse_sets(args.set),
+        progress=None if args.quiet else print_progress, profile=args.profile,
+    )
+    s = res.summary
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(s | ({"callback_cost_us": res.stats} if args.profile else {}), indent=2))
+    if args.plot:
+        from .plots import plot_spot
+
+        rig = load_rig()
+        plot_spot(res.t, res.spot, res.timeline, args.plot, capture_radius=rig.capture_radius,
+                  fine_bound=rig.fine_bound, title=f"hubbeam sim: seed {args.seed}, start {s['initial_angle']:+.3f} rad")
+    if not args.quiet:
+        print("phase timeline:")
+        for e in s["phase_timeline"]:
+            print(f"  {e['t']:8.3f} s  {e['phase']:7s} {e['detail']}")
+        fmt = lambda v, scale=1.0, unit="s": "never" if v is None else f"{v * scale:.3f} {unit}"
+        print(f"captured at      {fmt(s['captured_at'])}")
+        print(f"in spec from     {fmt(s['in_spec_at'])}")
+        print(f"hold RMS / max   {s['hold_rms_m'] * 1e6:.2f} / {s['hold_max_m'] * 1e6:.2f} um (last {load_rig().hold_window:.0f} s)")
+        print(f"final phase      {s['final_phase']}")
+        print(f"bag              {out}  ({s['messages']} messages; {s['realtime_ratio']} x real time)")
+        if args.json:
+            print(f"summary          {args.json}")
+        if args.plot:
+            print(f"plot             {args.plot}")
+    return 0
+
+
+def _cmd_diagnose(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .gap import diagnose, recording_from_bag, save_model, write_report
+
+    def progress(msg: str) -> None:
+        print(f"diagnose: {msg}", file=sys.stderr, flush=True)
+
+    fit = recording_from_bag(args.real_bag, namespace=args.namespace)
+    vals = [recording_from_bag(v, namespace=args.namespace) for v in args.validate]
+    d = diagnose(fit, vals, progress=None if args.quiet else progress)
+    doc = d.to_json()
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(doc, indent=2))
+    if args.report:
+        path = write_report(d, args.report)
+        if not args.quiet:
+            progress(f"report {path}")
+    if args.save_model:
+        save_model(d, args.save_model)
+        if not args.quiet:
+            progress(f"model {args.save_model}")
+    v = doc["verdict"]
+    print(f"verdict: {v['effect']}  ({v['reason']})")
+    print(f"gap (floor units, withheld data): {v['gap_before']:.3f} -> {v['gap_after']:.3f}  (floor {v['floor']:.3f}, shrink {v['shrink']:.1%})")
+    if v.get("params"):
+        sig = v.get("param_sigma", {})
+        print("fitted: " + ", ".join(f"{k} = {x:.5g}" + (f" +/- {sig[k]:.2g}" if sig.get(k) else "") for k, x in v["params"].items()))
+    print("ranking (withheld gap): " + ", ".join(f"{r['effect']} {r['gap_after']:.3f}" for r in doc["ranking"]))
+    return 0
+
+
+def _cmd_gap_benchmark(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .gap.benchmark import format_report, run_benchmark
+
+    def progress(msg: str) -> None:
+        print(f"gap-benchmark: {msg}", file=sys.stderr, flush=True)
+
+    summary = run_benchmark(cases=args.cases, seed=args.seed, out=args.out, duration=args.duration, progress=progress)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(summary, indent=2))
+    print(format_report(summary))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hubbeam", description="Hub-beam pointing rig: model, simulation, diagnosis.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -43,6 +145,39 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--modes", type=int, default=2, help="cantilever modes per beam (default 2, the nominal model)")
     m.add_argument("--rig", default=None, help="rig YAML (default config/rig.yaml)")
     m.set_defaults(func=_cmd_model)
+
+    s = sub.add_parser("sim", help="run the whole node graph on the embedded runtime and record a bag")
+    s.add_argument("--seed", type=int, default=0, help="seed of the plant stand-in and the sensor noise (default 0)")
+    s.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default 30)")
+    s.add_argument("--initial-angle", type=float, default=None, help="hub angle at start, rad (default: config/plant_sim.yaml)")
+    s.add_argument("--plant", default=None, metavar="MODULE:FACTORY", help="plant plug-in replacing the built-in stand-in")
+    s.add_argument("--out", default="bags/sim", metavar="BAGDIR", help="bag directory to write (default bags/sim)")
+    s.add_argument("--json", default=None, metavar="FILE", help="write the run summary as JSON")
+    s.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
+    s.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
+    s.add_argument("--plot", default=None, metavar="PNG", help="save a plot of |spot| (log scale, with the 10 mm and 50 um bounds)")
+    s.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", help="override a node parameter (repeatable)")
+    s.add_argument("--profile", action="store_true", help="measure each node callback's CPU cost (in the JSON)")
+    s.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    s.set_defaults(func=_cmd_sim)
+
+    dg = sub.add_parser("diagnose", help="locate the sim-to-real gap in a bag, name the effect, measure the shrink")
+    dg.add_argument("real_bag", metavar="REAL_BAG", help="bag to diagnose (the candidates are fitted on it)")
+    dg.add_argument("--validate", action="append", default=[], metavar="BAG", help="validation bag of the same rig (repeatable)")
+    dg.add_argument("--json", default=None, metavar="FILE", help="write the diagnosis document (contract keys)")
+    dg.add_argument("--report", default=None, metavar="DIR", help="write a Markdown report with PNG plots")
+    dg.add_argument("--save-model", default=None, metavar="FILE", help="write the nominal model plus the winning effect (YAML)")
+    dg.add_argument("--namespace", default="/hubbeam", help="topic namespace (default /hubbeam)")
+    dg.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    dg.set_defaults(func=_cmd_diagnose)
+
+    gb = sub.add_parser("gap-benchmark", help="diagnose stand-in cases with hidden effects; confusion matrix and shrink")
+    gb.add_argument("--cases", type=int, default=33, help="number of cases, cycling through the vocabulary (default 33)")
+    gb.add_argument("--seed", type=int, default=0, help="seed of the first case (default 0)")
+    gb.add_argument("--out", default=None, metavar="DIR", help="keep the cases' bags here (default: a temporary directory)")
+    gb.add_argument("--json", default=None, metavar="FILE", help="write the per-case results and the summary")
+    gb.add_argument("--duration", type=float, default=30.0, help="seconds per bag (default 30)")
+    gb.set_defaults(func=_cmd_gap_benchmark)
     return p
 
 
@@ -55,9 +190,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("interrupted", file=sys.stderr)
         return 130
     except Exception as e:  # typed project errors carry their own advice
+        from .plugins import PluginError
         from .rig.params import RigConfigError
+        from .runtime.errors import HubbeamError
 
-        if isinstance(e, (RigConfigError, FileNotFoundError, ValueError)):
+        if isinstance(e, (RigConfigError, HubbeamError, PluginError, FileNotFoundError, FileExistsError, ValueError)):
             print(f"hubbeam {args.command}: error: {e}", file=sys.stderr)
             return 2
         raise

@@ -154,16 +154,21 @@ def load_param_file(path: str | os.PathLike[str], node_name: str) -> dict[str, A
     return out
 
 
-def node_defaults(node_name: str, specs: Sequence[ParamSpec]) -> dict[str, Any]:
+def node_defaults(node_name: str, specs: Sequence[ParamSpec], *, subset: bool = False) -> dict[str, Any]:
     """The values of a node's declared parameters from its file in ``config/``.
 
     Every declared parameter must be set there (one home for each value);
-    a missing or unknown one is an error naming it.
+    a missing or unknown one is an error naming it. ``subset=True`` is for a
+    component that takes only some of its node's parameters (the node itself
+    declares and checks the rest): other keys in the file are then ignored.
     """
     path = param_file(node_name)
     if not path.is_file():
         raise ParameterError(f"node '{node_name}' has no parameter file {path}")
     vals = load_param_file(path, node_name)
+    if subset:
+        names = {s.name for s in specs}
+        vals = {k: v for k, v in vals.items() if k in names}
     return check_params(node_name, specs, vals, require_all=True, source=str(path))
 
 

@@ -14,6 +14,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   # Project interfaces.
   "msg/PlantTruth.msg"
   "msg/PointingStatus.msg"
+  "msg/StageCommand.msg"
+  "msg/StageRequest.msg"
   "srv/Point.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )

@@ -130,7 +130,7 @@ def test_columns_equal_the_deserialized_messages(run):
         assert M.pointing_status_values(msgs[i]) == (
             status.stamp_ns[i], status["phase"][i], status["detail"][i], status["spot_x"][i],
             status["spot_valid"][i], status["in_spec"][i], status["hub_angle"][i], status["command"][i],
-            status["phase_time"][i])
+            status["phase_time"][i], status["target_x"][i], status["active_stage"][i], status["fine_mode"][i])
     enc = data["encoder"]
     assert [M.joint_state_values(m).angle for m in enc.messages()[:50]] == enc["position"][:50].tolist()
 

@@ -61,7 +61,7 @@ def test_package_files_declare_every_interface():
     files = sorted(p.relative_to(MSG_DEFS).as_posix() for p in MSG_DEFS.glob("*/*.*") if p.suffix in (".msg", ".srv"))
     assert files == sorted(
         ["msg/StrainGauges.msg", "msg/PsdSpot.msg", "msg/MotorCommand.msg", "msg/PlantTruth.msg",
-         "msg/PointingStatus.msg", "srv/Point.srv"]
+         "msg/PointingStatus.msg", "msg/StageCommand.msg", "msg/StageRequest.msg", "srv/Point.srv"]
     )
     for f in files:
         assert f'"{f}"' in cmake, f
@@ -91,8 +91,11 @@ def test_typestore_has_every_interface_with_its_field_order():
     assert _fields(M.POINTING_STATUS) == [
         ("header", M.HEADER), ("phase", "string"), ("detail", "string"), ("spot_x", "float64"),
         ("spot_valid", "bool"), ("in_spec", "bool"), ("hub_angle", "float64"), ("command", "float64"),
-        ("phase_time", "float64"),
+        ("phase_time", "float64"), ("target_x", "float64"), ("active_stage", "string"), ("fine_mode", "string"),
     ]
+    assert _fields(M.STAGE_COMMAND) == [("header", M.HEADER), ("voltage", "float64"), ("stage", "string"), ("mode", "string")]
+    assert _fields(M.STAGE_REQUEST) == [("header", M.HEADER), ("action", "string"), ("stage", "string"),
+                                        ("reason", "string")] + [(f, "float64") for f in ("hub_angle", "u_applied", "target_x", "target_angle")]
     assert _fields(M.POINT_REQUEST) == [("target_x", "float64")]
     assert _fields(M.POINT_RESPONSE) == [("accepted", "bool"), ("message", "string")]
     assert _fields(M.TRIGGER_RESPONSE) == [("success", "bool"), ("message", "string")]
@@ -193,9 +196,14 @@ def test_plant_truth_and_status_round_trip():
     assert v.hub_angle == 0.1 and math.isnan(v.hub_rate) and v.hub_stuck is False
     with pytest.raises(InterfaceError, match="spot_y"):
         M.plant_truth_from_outputs(8, {"hub_angle": 0.1, "strain_a": 1.0, "strain_b": 2.0, "spot_x": 3.0})
-    status = M.pointing_status(9, "fine", "settling", 2e-5, True, False, 0.3, -1.0, 4.5)
+    status = M.pointing_status(9, "fine", "settling", 2e-5, True, False, 0.3, -1.0, 4.5, 1e-3, "fine", "hold")
     assert M.pointing_status_values(_cdr_round_trip(status, M.POINTING_STATUS)) == (
-        9, "fine", "settling", 2e-5, True, False, 0.3, -1.0, 4.5)
+        9, "fine", "settling", 2e-5, True, False, 0.3, -1.0, 4.5, 1e-3, "fine", "hold")
+    cmd = M.stage_command(11, -0.25, "fine", "step")
+    assert M.stage_command_values(_cdr_round_trip(cmd, M.STAGE_COMMAND)) == (11, -0.25, "fine", "step")
+    rq = M.stage_request(12, "start", "fine", "captured", 1e-4, 0.3, 1e-3, 1e-3 / 10.13)
+    assert M.stage_request_values(_cdr_round_trip(rq, M.STAGE_REQUEST)) == (
+        12, "start", "fine", "captured", 1e-4, 0.3, 1e-3, 1e-3 / 10.13)
 
 
 def test_diagnostics_converter():

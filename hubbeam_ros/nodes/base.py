@@ -31,6 +31,7 @@ __all__ = [
     "NodeComponent",
     "ParameterError",
     "rig_for",
+    "SampleSync",
     "QOS_SENSOR",
     "QOS_RELIABLE",
     "QOS_LATCHED",
@@ -71,6 +72,36 @@ class ServicePort:
 
     name: str
     srvtype: str
+
+
+class SampleSync:
+    """Gather the messages of one sample from several topics; fire when all have arrived.
+
+    Each sample is identified by its ``header.stamp``. ``offer(topic, stamp,
+    value)`` returns the dict ``{topic: value}`` once every topic has
+    delivered the same stamp, else None. A newer stamp on any topic drops an
+    incomplete older sample (a lost best-effort message skips that sample
+    rather than stalling the node).
+    """
+
+    def __init__(self, topics: Sequence[str]) -> None:
+        self.topics = tuple(topics)
+        self.stamp: int | None = None
+        self.values: dict[str, Any] = {}
+        self.dropped = 0
+
+    def offer(self, topic: str, stamp: int, value: Any) -> dict[str, Any] | None:
+        if self.stamp is None or stamp > self.stamp:
+            if self.values:
+                self.dropped += 1
+            self.stamp, self.values = stamp, {}
+        elif stamp < self.stamp:
+            return None  # late message of an abandoned sample
+        self.values[topic] = value
+        if len(self.values) == len(self.topics):
+            out, self.values = self.values, {}
+            return out
+        return None
 
 
 def rig_for(params: Mapping[str, Any]):

@@ -36,7 +36,9 @@ class RigTfPublisher(NodeComponent):
     def __init__(self, overrides: Mapping[str, Any] | None = None) -> None:
         super().__init__(overrides)
         self.rig = rig_for(self.params)
-        self.model = HubBeamModel(self.rig, 2)
+        model = HubBeamModel(self.rig, 2)
+        # deflection and slope per unit root strain at the tip and at the diode (linear in strain)
+        self.per_strain = {x: model.deflection_from_strain(1.0, x) for x in (self.rig.L, self.rig.x_d)}
         self.strain = (0.0, 0.0)
 
     def on_message(self, topic: str, msg: Any, now: int) -> Publish:
@@ -48,12 +50,12 @@ class RigTfPublisher(NodeComponent):
         r, mag = self.rig, self.params["magnification"]
         frames = []
         for side, s in (("a", self.strain[0]), ("b", self.strain[1])):
-            w, dw = self.model.deflection_from_strain(s, r.L)
+            w, dw = (c * s for c in self.per_strain[r.L])
             # beam B points along -x of its clamp frame in the URDF; its deflection is in the same
             # rotational sense (datasheet), i.e. along -y there
             sign = 1.0 if side == "a" else -1.0
             frames.append((f"beam_{side}", f"beam_{side}_tip", sign * r.L, sign * mag * w, mag * dw))
-        wd, dwd = self.model.deflection_from_strain(self.strain[0], r.x_d)
+        wd, dwd = (c * self.strain[0] for c in self.per_strain[r.x_d])
         frames.append(("beam_a", "laser_beam", r.x_d, mag * wd, mag * dwd))
         return [("/tf", tf_message(now, frames))]
 

@@ -59,6 +59,12 @@ __all__ = [
     "DIAGNOSTIC_STATUS",
     "KEY_VALUE",
     "TF_MESSAGE",
+    "STAGE_COMMAND",
+    "STAGE_REQUEST",
+    "stage_command",
+    "stage_command_values",
+    "stage_request",
+    "stage_request_values",
     "tf_message",
     "tf_message_values",
     "POINT_SRV",
@@ -127,6 +133,8 @@ DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 DIAGNOSTIC_STATUS = "diagnostic_msgs/msg/DiagnosticStatus"
 KEY_VALUE = "diagnostic_msgs/msg/KeyValue"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+STAGE_COMMAND = "hubbeam_msgs/msg/StageCommand"
+STAGE_REQUEST = "hubbeam_msgs/msg/StageRequest"
 POINT_SRV = "hubbeam_msgs/srv/Point"
 POINT_REQUEST = POINT_SRV + "_Request"
 POINT_RESPONSE = POINT_SRV + "_Response"
@@ -135,7 +143,7 @@ TRIGGER_REQUEST = TRIGGER_SRV + "_Request"
 TRIGGER_RESPONSE = TRIGGER_SRV + "_Response"
 
 #: The hubbeam_msgs messages this module expects to find in ``msg_defs/msg``.
-HUBBEAM_MESSAGES = (STRAIN_GAUGES, PSD_SPOT, MOTOR_COMMAND, PLANT_TRUTH, POINTING_STATUS)
+HUBBEAM_MESSAGES = (STRAIN_GAUGES, PSD_SPOT, MOTOR_COMMAND, PLANT_TRUTH, POINTING_STATUS, STAGE_COMMAND, STAGE_REQUEST)
 
 # -- frames ----------------------------------------------------------------------
 FRAME_HUB = "hub"  # encoder and strain gauges
@@ -531,6 +539,9 @@ class PointingStatusValues(NamedTuple):
     hub_angle: float
     command: float
     phase_time: float
+    target_x: float
+    active_stage: str
+    fine_mode: str
 
 
 def pointing_status(
@@ -543,9 +554,13 @@ def pointing_status(
     hub_angle: float,
     command: float,
     phase_time: float,
+    target_x: float = 0.0,
+    active_stage: str = "",
+    fine_mode: str = "",
     frame_id: str = "",
 ) -> Any:
-    """Supervisor status: phase (lower-case), detail, last readings, command (V), time in phase (s)."""
+    """Supervisor status: phase (lower-case), detail, last readings, command (V), time in phase (s),
+    target (m), the driving stage and the fine stage's mode."""
     sec, nsec = divmod(int(stamp_ns), _NS)
     return _C.PointingStatus(
         _C.Header(_C.Time(sec, nsec), frame_id),
@@ -557,6 +572,9 @@ def pointing_status(
         hub_angle,
         command,
         phase_time,
+        float(target_x),
+        active_stage,
+        fine_mode,
     )
 
 
@@ -572,6 +590,9 @@ def pointing_status_values(msg: Any) -> PointingStatusValues:
         msg.hub_angle,
         msg.command,
         msg.phase_time,
+        msg.target_x,
+        msg.active_stage,
+        msg.fine_mode,
     )
 
 
@@ -638,6 +659,47 @@ def diagnostic_array_values(msg: Any) -> tuple[int, list[DiagnosticValues]]:
         DiagnosticValues(s.name, int(s.level), s.message, s.hardware_id, {kv.key: kv.value for kv in s.values})
         for s in msg.status
     ]
+
+
+# -- hubbeam_msgs/StageCommand (coarse/cmd, fine/cmd) ----------------------------------
+class StageCommandValues(NamedTuple):
+    stamp_ns: int
+    voltage: float
+    stage: str
+    mode: str
+
+
+def stage_command(stamp_ns: int, voltage: float, stage: str, mode: str = "") -> Any:
+    """A stage's proposed command for the sample ``stamp_ns``."""
+    return typestore().types[STAGE_COMMAND](header(stamp_ns), float(voltage), stage, mode)
+
+
+def stage_command_values(msg: Any) -> StageCommandValues:
+    return StageCommandValues(stamp_ns(msg), msg.voltage, msg.stage, msg.mode)
+
+
+# -- hubbeam_msgs/StageRequest (pointing/stage_request) ------------------------------------
+class StageRequestValues(NamedTuple):
+    stamp_ns: int
+    action: str
+    stage: str
+    reason: str
+    hub_angle: float
+    u_applied: float
+    target_x: float
+    target_angle: float
+
+
+def stage_request(stamp_ns: int, action: str, stage: str, reason: str = "", hub_angle: float = math.nan,
+                  u_applied: float = 0.0, target_x: float = 0.0, target_angle: float = 0.0) -> Any:
+    """The supervisor's request to a stage (see hubbeam_ros.control.supervisor.StageRequest)."""
+    return typestore().types[STAGE_REQUEST](header(stamp_ns), action, stage, reason, float(hub_angle),
+                                            float(u_applied), float(target_x), float(target_angle))
+
+
+def stage_request_values(msg: Any) -> StageRequestValues:
+    return StageRequestValues(stamp_ns(msg), msg.action, msg.stage, msg.reason, msg.hub_angle, msg.u_applied,
+                              msg.target_x, msg.target_angle)
 
 
 # -- tf2_msgs/TFMessage (/tf) --------------------------------------------------------

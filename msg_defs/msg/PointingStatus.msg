@@ -16,3 +16,9 @@ float64 hub_angle
 float64 command
 # Time spent in the current phase, s.
 float64 phase_time
+# Spot target on the PSD (x), m.
+float64 target_x
+# The stage driving the motor: coarse, fine, or empty.
+string active_stage
+# The fine stage's mode (probe, step, hold, free, fallback, ...), empty when inactive.
+string fine_mode

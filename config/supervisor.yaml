@@ -1,0 +1,26 @@
+# Supervisor (hubbeam_ros/control/supervisor.py): phases, hand-over, faults; the
+# only publisher of /hubbeam/motor/cmd. What each value means (type, range,
+# unit): hubbeam_ros.control.supervisor.PARAMS. The capture radius, the fine
+# bound, the amplifier limit and the DAC come from config/rig.yaml.
+/**/supervisor:
+  ros__parameters:
+    autostart: true               # enter COARSE at the first sample
+    target_x: 0.0                 # m, initial spot target on the PSD
+    # COARSE -> FINE (hysteresis: enter well inside the range, leave only when lost)
+    handoff_margin: 0.002         # m: hand off only with |x| <= capture radius - 2 mm
+    handoff_samples: 200          # consecutive qualifying samples (0.2 s at 1 kHz)
+    handoff_max_hub_motion: 3.0e-4  # rad: encoder span over those samples (~4 counts): hub at rest
+    handoff_max_strain: 3.0e-6    # |strain| of either gauge over those samples: beams quiet
+    # FINE/HOLD -> COARSE
+    lost_samples: 50              # consecutive samples without a PSD reading
+    # FINE <-> HOLD (rig.fine_bound)
+    hold_settle_time: 1.0         # s within the bound before HOLD
+    hold_exit_samples: 50         # consecutive readings outside the bound before FINE again
+    # FAULT
+    fault_strain: 1.8e-4          # strain (gauges saturate at 2.0e-4)
+    fault_hub_travel: 0.8         # rad
+    sensor_timeout: 0.02          # s without a fresh sample
+    coarse_timeout: 20.0          # s in COARSE without a hand-off (0: never)
+    # node wiring (hubbeam_ros/nodes/supervisor.py)
+    status_decimation: 10         # pointing/status every 10 samples (100 Hz) and at each phase change
+    diagnostics_period: 1.0       # s between /diagnostics messages

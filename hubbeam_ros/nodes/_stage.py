@@ -1,0 +1,80 @@
+"""What the two pointing-stage nodes share: sample sync, stage requests, command tracking.
+
+A stage node steps its controller once per sample, when its sensor topics of
+that sample have all arrived (:class:`~hubbeam_ros.nodes.base.SampleSync`),
+and publishes the proposed command as a ``StageCommand``. It carries out
+the supervisor's ``pointing/stage_request`` messages addressed to it
+(start/stop) and keeps its controller bumpless by tracking the command
+actually applied (``motor/cmd``), in that order within a sample, exactly as
+:func:`hubbeam_ros.control.closed_loop.run_closed_loop` does.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from ..parameters import ParameterError
+from ..runtime.messages import (
+    MOTOR_COMMAND, STAGE_COMMAND, STAGE_REQUEST, motor_command_values, stage_request_values,
+)
+from .base import NodeComponent, Port, Publish, QOS_RELIABLE, SampleSync
+
+__all__ = ["StageNode", "STAGE_PORTS"]
+
+STAGE_PORTS = (
+    Port("pointing/stage_request", STAGE_REQUEST, QOS_RELIABLE),
+    Port("motor/cmd", MOTOR_COMMAND, QOS_RELIABLE),
+)
+
+
+class StageNode(NodeComponent):
+    """Base of ``coarse_controller`` and ``fine_controller``; subclasses set ``stage`` and ``sensors``."""
+
+    stage = ""
+    sensors: tuple[str, ...] = ()
+
+    def __init__(self, overrides: Mapping[str, Any] | None = None) -> None:
+        super().__init__(overrides)
+        from .base import rig_for
+
+        self.rig = rig_for({})
+        self.ctrl = self.make_controller(self.params)
+        self.sync = SampleSync(self.sensors)
+
+    def make_controller(self, params: Mapping[str, Any]) -> Any:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def compute(self, t: float, values: Mapping[str, Any]) -> tuple[float, str]:  # pragma: no cover
+        raise NotImplementedError
+
+    def extract(self, topic: str, msg: Any) -> tuple[int, Any]:  # pragma: no cover
+        raise NotImplementedError
+
+    def validate(self, params: Mapping[str, Any]) -> None:
+        ctrl = getattr(self, "ctrl", None)
+        if ctrl is not None and getattr(ctrl, "active", False) and params != self.params:
+            raise ParameterError(f"the {self.stage} stage is driving the motor; stop it (supervisor stop) before retuning")
+
+    def on_parameters(self, changed: Mapping[str, Any]) -> None:
+        self.ctrl = self.make_controller(self.params)  # a new design, idle until the next start
+
+    def on_message(self, topic: str, msg: Any, now: int) -> Publish:
+        if topic == "pointing/stage_request":
+            rq = stage_request_values(msg)
+            if rq.stage == self.stage:
+                self.dispatch(rq)
+            return []
+        if topic == "motor/cmd":
+            self.ctrl.track(motor_command_values(msg).voltage)
+            return []
+        stamp, value = self.extract(topic, msg)
+        got = self.sync.offer(topic, stamp, value)
+        if got is None:
+            return []
+        from ..runtime.messages import stage_command
+
+        u, mode = self.compute(stamp * 1e-9, got)
+        return [(f"{self.stage}/cmd", stage_command(stamp, u, self.stage, mode))]
+
+    def dispatch(self, rq: Any) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError

@@ -1,0 +1,156 @@
+"""Node ``supervisor``: the phases, the hand-over, faults; the only publisher of ``motor/cmd``.
+
+Wraps :class:`hubbeam_ros.control.supervisor.Supervisor`. Each sample, once
+the encoder, strain and PSD readings and both stages' proposals of that
+sample have arrived, it publishes (in this order) any stage requests on
+``pointing/stage_request``, the command on ``motor/cmd``, and the status on
+``pointing/status`` (every ``status_decimation`` samples and at every phase
+change). ``/diagnostics`` carries its health once per ``diagnostics_period``.
+
+Services for the optics bench: ``point`` (hubbeam_msgs/srv/Point: aim the
+spot at ``target_x`` on the PSD), ``stop`` and ``reset_fault``
+(std_srvs/srv/Trigger).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Mapping
+
+from ..control.supervisor import PARAMS as SUPERVISOR_PARAMS
+from ..control.supervisor import Supervisor
+from ..parameters import ParamSpec
+from ..runtime import messages as M
+from .base import NodeComponent, Port, Publish, QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR, SampleSync, ServicePort, rig_for
+
+NODE_PARAMS = (
+    ParamSpec("status_decimation", "int", "publish pointing/status every this many samples (and at each phase change)", 1, 100000),
+    ParamSpec("diagnostics_period", "float", "period of /diagnostics", 0.01, 60.0, unit="s"),
+)
+_INPUTS = ("encoder", "strain", "psd", "coarse/cmd", "fine/cmd")
+
+
+class SupervisorNode(NodeComponent):
+    node_name = "supervisor"
+    subscribes = (
+        Port("encoder", M.JOINT_STATE, QOS_SENSOR),
+        Port("strain", M.STRAIN_GAUGES, QOS_SENSOR),
+        Port("psd", M.PSD_SPOT, QOS_SENSOR),
+        Port("coarse/cmd", M.STAGE_COMMAND, QOS_RELIABLE),
+        Port("fine/cmd", M.STAGE_COMMAND, QOS_RELIABLE),
+    )
+    publishes = (
+        Port("pointing/stage_request", M.STAGE_REQUEST, QOS_RELIABLE),
+        Port("motor/cmd", M.MOTOR_COMMAND, QOS_RELIABLE),
+        Port("pointing/status", M.POINTING_STATUS, QOS_LATCHED),
+        Port("/diagnostics", M.DIAGNOSTIC_ARRAY, QOS_RELIABLE),
+    )
+    services = (
+        ServicePort("point", M.POINT_SRV),
+        ServicePort("stop", M.TRIGGER_SRV),
+        ServicePort("reset_fault", M.TRIGGER_SRV),
+    )
+    parameters = SUPERVISOR_PARAMS + NODE_PARAMS
+
+    def __init__(self, overrides: Mapping[str, Any] | None = None) -> None:
+        super().__init__(overrides)
+        self.rig = rig_for({})
+        self.sup = Supervisor(self.rig, self._sup_params())
+        self.sync = SampleSync(_INPUTS)
+        self.samples = 0
+        self.last_diag_ns: int | None = None
+        self.fine_mode = ""
+        self.dropped_reported = 0
+
+    def _sup_params(self) -> dict[str, Any]:
+        names = {s.name for s in SUPERVISOR_PARAMS}
+        return {k: v for k, v in self.params.items() if k in names}
+
+    def on_parameters(self, changed: Mapping[str, Any]) -> None:
+        # the supervisor reads its parameters at each step; a new target takes effect via point()
+        self.sup.params.update({k: v for k, v in changed.items() if k in self.sup.params})
+
+    def on_message(self, topic: str, msg: Any, now: int) -> Publish:
+        if topic == "encoder":
+            v = M.joint_state_values(msg)
+            stamp, val = v.stamp_ns, v.angle
+        elif topic == "strain":
+            v = M.strain_gauges_values(msg)
+            stamp, val = v.stamp_ns, (v.strain_a, v.strain_b)
+        elif topic == "psd":
+            v = M.psd_spot_values(msg)
+            stamp, val = v.stamp_ns, (v.x, v.in_range)
+        else:
+            v = M.stage_command_values(msg)
+            stamp, val = v.stamp_ns, (v.voltage, v.mode)
+        got = self.sync.offer(topic, stamp, val)
+        if got is None:
+            return []
+        return self._sample(stamp, got)
+
+    def _sample(self, stamp: int, got: Mapping[str, Any]) -> Publish:
+        t = stamp * 1e-9
+        x, ok = got["psd"]
+        sa, sb = got["strain"]
+        cc, cmode = got["coarse/cmd"]
+        fc, fmode = got["fine/cmd"]
+        self.fine_mode = fmode
+        phase0 = self.sup.phase
+        u = self.sup.step(t, psd_valid=ok, psd_x=x if ok else None, hub_angle=got["encoder"], strain_a=sa,
+                          strain_b=sb, coarse_cmd=cc, fine_cmd=fc, fine_fallback=(fmode == "fallback"),
+                          coarse_done=(cmode == "done"))
+        out: Publish = [
+            ("pointing/stage_request", M.stage_request(stamp, rq.action, rq.stage, rq.reason, rq.hub_angle,
+                                                       rq.u_applied, rq.target_x, rq.target_angle))
+            for rq in self.sup.take_requests()
+        ]
+        out.append(("motor/cmd", M.motor_command(stamp, u)))
+        self.samples += 1
+        if self.sup.phase is not phase0 or self.samples % self.params["status_decimation"] == 0:
+            out.append(("pointing/status", self._status(stamp, u)))
+        if self.last_diag_ns is None or stamp - self.last_diag_ns >= self.params["diagnostics_period"] * 1e9 - 1:
+            self.last_diag_ns = stamp
+            out.append(("/diagnostics", self._diagnostics(stamp)))
+        return out
+
+    def _status(self, stamp: int, u: float) -> Any:
+        s = self.sup.status()
+        psd_x = s["psd_x"] if s["psd_x"] is not None else math.nan
+        return M.pointing_status(stamp, s["phase"], s["detail"], psd_x, bool(s["psd_valid"]), bool(s["in_spec"]),
+                                 float(getattr(self.sup, "_hub", math.nan)), u, float(s["time_in_phase"]),
+                                 float(s["target_x"]), s["active"] or "", self.fine_mode if s["active"] == "fine" else "")
+
+    def _diagnostics(self, stamp: int) -> Any:
+        s = self.sup.status()
+        level = "error" if s["phase"] == "fault" else "ok"
+        msg = s["fault_reason"] or s["detail"]
+        vals = {"phase": s["phase"], "in_spec": s["in_spec"], "target_x": s["target_x"],
+                "last_command_v": f"{s['last_command']:.4f}", "incomplete_samples": self.sync.dropped}
+        if self.sync.dropped > self.dropped_reported and level == "ok":
+            level = "warn"
+            msg = f"{self.sync.dropped - self.dropped_reported} incomplete samples skipped; {msg}"
+        self.dropped_reported = self.sync.dropped
+        return M.diagnostic_array(stamp, [("hubbeam: pointing supervisor", level, msg, vals, "hubbeam")])
+
+    def on_service(self, name: str, request: Any, now: int) -> Any:
+        if name == "point":
+            ok, text = self.sup.point(request.target_x)
+            return M.point_response(ok, text)
+        if name == "stop":
+            ok, text = self.sup.stop()
+        elif name == "reset_fault":
+            ok, text = self.sup.reset_fault()
+        else:
+            return super().on_service(name, request, now)
+        return M.trigger_response(ok, text)
+
+
+def main(args=None) -> int:
+    from ..runtime.rclpy_binding import run_component
+
+    return run_component(SupervisorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
