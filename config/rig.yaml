@@ -8,7 +8,7 @@ beam:                       # each of beams A and B (identical)
   length: 1.000             # L, clamp to tip, m
   height: 0.100             # b, vertical, m
   thickness: 1.64e-3        # h, bending direction, m
-  youngs_modulus: 34.1e9    # E, Pa
+  youngs_modulus: 3.41e+10  # E, Pa (34.1 GPa)
   density: 1900.0           # rho, kg/m^3
   clamp_radius: 0.050       # r_h, beam root distance from hub axis, m
   damping_ratio: [0.010, 0.015]   # first / second cantilever mode

@@ -137,6 +137,37 @@ def _cmd_gap_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from .runtime.replay import replay
+
+    sets = _parse_sets(args.set)
+    other = set(sets) - {args.node}
+    if other:
+        raise ValueError(f"--set names node(s) {', '.join(sorted(other))}, but only '{args.node}' is replayed")
+    res = replay(args.bag, args.node, sets.get(args.node, {}), namespace=args.namespace, out=args.out,
+                 overwrite=args.overwrite)
+    doc = res.as_dict()
+    if args.json:
+        from pathlib import Path
+
+        Path(args.json).write_text(json.dumps(doc, indent=2))
+    print(f"replayed {sum(res.inputs.values())} recorded messages into '{args.node}'"
+          f" ({', '.join(f'{t}: {n}' for t, n in res.inputs.items())})")
+    for t, e in res.outputs.items():
+        if t == "_missing_inputs":
+            print(f"  not in the bag (not fed): {', '.join(e['topics'])}")
+            continue
+        line = f"  {t}: {e['replayed']} replayed"
+        if "recorded" in e:
+            line += f", {e['recorded']} recorded"
+        if "compared" in e:
+            line += f"; voltage difference RMS {e['voltage_rms_diff']:.4g} V, max {e['voltage_max_diff']:.4g} V over {e['compared']} samples"
+        print(line)
+    if args.out:
+        print(f"bag with the inputs and the replayed outputs (under /replay): {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hubbeam", description="Hub-beam pointing rig: model, simulation, diagnosis.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -160,6 +191,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--profile", action="store_true", help="measure each node callback's CPU cost (in the JSON)")
     s.add_argument("--quiet", action="store_true", help="print nothing but errors")
     s.set_defaults(func=_cmd_sim)
+
+    r = sub.add_parser("replay", help="feed a bag's recorded inputs through a node with other parameters (offline tuning)")
+    r.add_argument("bag", help="rosbag2 directory (MCAP or sqlite3)")
+    r.add_argument("--node", required=True, help="node to replay, e.g. fine_controller")
+    r.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", help="parameter override (repeatable)")
+    r.add_argument("--namespace", default=None, help="namespace of the bag's topics (default: detected)")
+    r.add_argument("--out", default=None, metavar="BAGDIR", help="write inputs and replayed outputs to a new bag")
+    r.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
+    r.add_argument("--json", default=None, metavar="FILE", help="write the comparison as JSON")
+    r.set_defaults(func=_cmd_replay)
 
     dg = sub.add_parser("diagnose", help="locate the sim-to-real gap in a bag, name the effect, measure the shrink")
     dg.add_argument("real_bag", metavar="REAL_BAG", help="bag to diagnose (the candidates are fitted on it)")

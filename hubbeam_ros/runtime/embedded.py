@@ -221,6 +221,18 @@ class EmbeddedRuntime:
                 next_report += progress_every_ns
         self.now = max(self.now, t_end_ns)
 
+    def inject(self, topic: str, msg: Any, t_ns: int) -> None:
+        """Deliver ``msg`` on ``topic`` at time ``t_ns`` from outside the graph (bag replay).
+
+        The clock moves to ``t_ns`` (it never goes back); no timer fires.
+        """
+        t = int(t_ns)
+        if t < self.now:
+            raise GraphError(f"inject at {t} ns is before the clock ({self.now} ns): messages must come in time order")
+        self.now = t
+        self._queue.append((self.resolve(topic), "<inject>", msg))
+        self._deliver()
+
     def call(self, node_name: str, service: str, request: Any) -> Any:
         """Call a node's service now; what the node publishes in response is delivered at once."""
         comp = self.node(node_name)
