@@ -8,23 +8,16 @@ neither pip nor colcon pulls a second numpy/scipy over the ones from apt.
 
 from glob import glob
 import os
+import runpy
 
 from setuptools import find_packages, setup
 
 PACKAGE = "hubbeam_ros"
 HERE = os.path.dirname(os.path.abspath(__file__))
 
-#: One executable per ROS node, `ros2 run hubbeam_ros <name>`.
-NODES = (
-    "encoder_driver",
-    "strain_driver",
-    "psd_driver",
-    "plant_sim",
-    "coarse_controller",
-    "fine_controller",
-    "supervisor",
-    "rig_tf_publisher",
-)
+#: One executable per ROS node, `ros2 run hubbeam_ros <name>`: the nodes of the
+#: graph, named once in hubbeam_ros/nodes/graph.py (a plain module, read as a file).
+NODES = tuple(n.name for n in runpy.run_path(os.path.join(HERE, PACKAGE, "nodes", "graph.py"))["GRAPH"])
 
 
 def files(pattern):
