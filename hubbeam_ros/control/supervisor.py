@@ -1,0 +1,512 @@
+"""The supervisor: which stage drives the motor, hand-over between them, and faults.
+
+The supervisor is the only source of the motor command (``/hubbeam/motor/cmd``).
+Every sample it receives the sensor readings and both stages' commands, decides
+the phase, and returns the one command actually sent: the active stage's,
+saturated at the amplifier limit and put on a DAC level
+(:class:`hubbeam_ros.rig.sensors.Dac`), or 0 V.
+
+Phases (:class:`Phase`)::
+
+    IDLE --point()/autostart--> COARSE --spot captured and rig quiet--> FINE
+    FINE/HOLD --point() with the spot on the PSD--> FINE (fine stage restarted, new target)
+    FINE --PSD reading within rig.fine_bound for hold_settle_time--> HOLD
+    HOLD --reading outside the bound for hold_exit_samples--> FINE
+    FINE/HOLD --spot lost for lost_samples (or the fine stage falls back)--> COARSE
+    any --non-finite command or reading, strain or hub travel beyond limits,
+          a sensor silent for sensor_timeout, coarse timeout--> FAULT (0 V)
+    FAULT --reset_fault()--> IDLE;  any but FAULT --stop()--> IDLE
+
+Hand-off COARSE -> FINE has hysteresis: it needs ``handoff_samples``
+consecutive samples with the PSD in range, ``|x| <= capture_radius -
+handoff_margin``, the encoder's span over those samples within
+``handoff_max_hub_motion`` and both gauges within ``handoff_max_strain`` (the
+hub at rest, the beams quiet), and, when the caller passes it, the coarse
+stage's slew over (``coarse_done``); it falls back only when the spot has been
+lost for ``lost_samples`` consecutive samples.
+
+Handshake with the stages
+-------------------------
+A transition into COARSE or FINE at sample ``k`` (time ``t_k``) does three
+things:
+
+1. :attr:`active` names the stage that drives from the *next* sample on
+   (``'coarse'``, ``'fine'`` or ``None``); for FINE, :attr:`handover_at` is
+   ``t_k``.
+2. The command returned for sample ``k`` is the command applied over the
+   previous sample, held (the new stage has not seen this sample yet), or
+   0 V when entering IDLE or FAULT.
+3. A :class:`StageRequest` is queued: ``('start', 'coarse', t_k, ...)`` with
+   the target angle, or ``('start', 'fine', t_k, ...)`` with ``u_applied``
+   (the held command, i.e. what the fine stage must start from to be
+   bumpless) and the hub angle; leaving a stage queues ``('stop', stage)``.
+   The caller takes them with :meth:`take_requests` right after
+   :meth:`step` and calls ``coarse.start(t, hub_angle, target_angle)`` /
+   ``fine.start(t, u_applied, hub_angle)`` / ``stop()``; a callback
+   ``on_request`` given to the constructor is called with each request as it
+   is made. :attr:`fine_start_request` is the latest fine start not yet taken.
+
+From sample ``k + 1`` on, the new stage's command is used.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any, Callable, Mapping
+
+from ..parameters import ParamSpec, check_params, node_defaults
+from ..rig.params import Rig, load_rig
+from ..rig.sensors import Dac
+
+__all__ = ["Phase", "Supervisor", "StageRequest", "PARAMS", "NODE_NAME"]
+
+#: The ROS node (and parameter file ``config/supervisor.yaml``) of this component.
+NODE_NAME = "supervisor"
+
+
+class Phase(str, Enum):
+    """The supervisor's phase; ``.value`` is the lower-case name used in status and JSON."""
+
+    IDLE = "idle"
+    COARSE = "coarse"
+    FINE = "fine"
+    HOLD = "hold"
+    FAULT = "fault"
+
+    def __str__(self) -> str:  # "coarse", not "Phase.COARSE"
+        return self.value
+
+
+#: The supervisor's tunables; their values live in ``config/supervisor.yaml``.
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("autostart", "bool", "Enter COARSE at the first sample (else wait for point())"),
+    ParamSpec("target_x", "float", "Initial spot target on the PSD (x)", -0.01, 0.01, unit="m"),
+    ParamSpec("handoff_margin", "float", "Hand-off to FINE needs |x| <= capture radius - this margin", 0.0, 0.01, unit="m"),
+    ParamSpec("handoff_samples", "int", "Consecutive qualifying samples before the hand-off to FINE", 1, 100000),
+    ParamSpec("handoff_max_hub_motion", "float", "Hand-off: largest encoder span over those samples (hub at rest)", 0.0, 1.0, unit="rad"),
+    ParamSpec("handoff_max_strain", "float", "Hand-off: largest |strain| of either gauge over those samples (beams quiet)", 0.0, 1e-3),
+    ParamSpec("lost_samples", "int", "Consecutive samples without a PSD reading before FINE/HOLD falls back to COARSE", 1, 100000),
+    ParamSpec("hold_settle_time", "float", "FINE -> HOLD after the PSD reading stays within rig.fine_bound of the target this long", 0.0, 60.0, unit="s"),
+    ParamSpec("hold_exit_samples", "int", "HOLD -> FINE after this many consecutive readings outside the bound", 1, 100000),
+    ParamSpec("fault_strain", "float", "FAULT when either gauge reads beyond this |strain|", 1e-6, 1e-2),
+    ParamSpec("fault_hub_travel", "float", "FAULT when |hub angle| exceeds this", 0.01, 10.0, unit="rad"),
+    ParamSpec("sensor_timeout", "float", "FAULT when a sensor gives no fresh sample for this long", 0.001, 10.0, unit="s"),
+    ParamSpec("coarse_timeout", "float", "FAULT when COARSE has not handed off after this long (0: never)", 0.0, 600.0, unit="s"),
+)
+
+
+@dataclass(frozen=True)
+class StageRequest:
+    """What the supervisor asks of a stage at a transition (see the module docstring).
+
+    ``action`` is ``'start'`` or ``'stop'``; ``stage`` is ``'coarse'`` or
+    ``'fine'``; ``t`` the sample time of the transition. For a coarse start,
+    ``target_angle`` (rad, ``target_x / D``); for a fine start, ``u_applied``
+    (V, the command held over this sample: start from it to be bumpless).
+    ``hub_angle`` is the encoder reading at ``t``.
+    """
+
+    action: str
+    stage: str
+    t: float
+    reason: str
+    hub_angle: float = float("nan")
+    u_applied: float = 0.0
+    target_x: float = 0.0
+    target_angle: float = 0.0
+
+
+def _params(params: Mapping[str, Any] | None) -> dict[str, Any]:
+    base = node_defaults(NODE_NAME, PARAMS, subset=True)
+    if params:
+        base.update(check_params(NODE_NAME, PARAMS, params))
+    return base
+
+
+def _finite(x: Any) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
+class Supervisor:
+    """The pointing state machine and the one source of the motor command.
+
+    Parameters
+    ----------
+    rig : Rig or dict
+        The rig; the capture radius, fine bound, amplifier limit and DAC come from it.
+    params : mapping, optional
+        Values overriding ``config/supervisor.yaml`` (names and ranges: :data:`PARAMS`).
+    on_request : callable, optional
+        Called with each :class:`StageRequest` as it is made (inside :meth:`step`
+        or a command); requests are queued for :meth:`take_requests` as well.
+    """
+
+    def __init__(
+        self,
+        rig: Rig | Mapping[str, Any],
+        params: Mapping[str, Any] | None = None,
+        *,
+        on_request: Callable[[StageRequest], None] | None = None,
+    ) -> None:
+        self.rig = rig if isinstance(rig, Rig) else load_rig(rig)
+        self.params = _params(params)
+        p = self.params
+        r = self.rig
+        if p["handoff_margin"] >= r.capture_radius:
+            raise ValueError("handoff_margin must be below the capture radius")
+        self._dac = Dac.from_rig(r)
+        self._on_request = on_request
+        self._requests: list[StageRequest] = []
+        self.transitions: list[tuple[float, Phase, Phase, str]] = []
+        self._phase = Phase.IDLE
+        self._detail = "waiting for point()"
+        self._since = 0.0
+        self._t: float | None = None
+        self._target = float(p["target_x"])
+        self._u_last = 0.0
+        self._handover_at: float | None = None
+        self._fault_reason = ""
+        self._started = False
+        # sensor freshness
+        self._fresh = {"encoder": None, "strain": None, "psd": None}
+        # counters
+        self._cap_n = 0
+        self._cap_lo = math.inf
+        self._cap_hi = -math.inf
+        self._lost_n = 0
+        self._in_since: float | None = None
+        self._out_n = 0
+        self._psd_x = float("nan")
+        self._psd_valid = False
+        self._hub = float("nan")
+        self._pending_cmd: tuple[str, Any] | None = None
+
+    # -- read-only state ---------------------------------------------------------
+    @property
+    def phase(self) -> Phase:
+        return self._phase
+
+    @property
+    def active(self) -> str | None:
+        """The stage whose command is sent from the next sample on: 'coarse', 'fine' or None."""
+        if self._phase is Phase.COARSE:
+            return "coarse"
+        if self._phase in (Phase.FINE, Phase.HOLD):
+            return "fine"
+        return None
+
+    @property
+    def handover_at(self) -> float | None:
+        """Time of the latest hand-over to the fine stage, or None."""
+        return self._handover_at
+
+    @property
+    def target_x(self) -> float:
+        """The spot target on the PSD, m."""
+        return self._target
+
+    @property
+    def target_angle(self) -> float:
+        """The hub angle that puts the spot on target with straight beams, rad (first order)."""
+        return self._target / self.rig.D
+
+    @property
+    def last_command(self) -> float:
+        """The command returned by the latest :meth:`step`, V."""
+        return self._u_last
+
+    @property
+    def fine_start_request(self) -> StageRequest | None:
+        """The latest fine-stage start request not yet taken by :meth:`take_requests`."""
+        for rq in reversed(self._requests):
+            if rq.stage == "fine" and rq.action == "start":
+                return rq
+        return None
+
+    def take_requests(self) -> list[StageRequest]:
+        """The stage requests made since the last call, oldest first (and clears them)."""
+        out, self._requests = self._requests, []
+        return out
+
+    def status(self) -> dict[str, Any]:
+        """Phase, detail, time in phase, in_spec (from the PSD reading), and more; plain values."""
+        t = self._t if self._t is not None else 0.0
+        in_spec = bool(self._psd_valid and _finite(self._psd_x) and abs(self._psd_x - self._target) <= self.rig.fine_bound)
+        return {
+            "phase": self._phase.value,
+            "detail": self._detail,
+            "time_in_phase": max(0.0, t - self._since),
+            "in_spec": in_spec,
+            "active": self.active,
+            "target_x": self._target,
+            "psd_x": self._psd_x if self._psd_valid else None,
+            "psd_valid": self._psd_valid,
+            "handover_at": self._handover_at,
+            "last_command": self._u_last,
+            "fault_reason": self._fault_reason,
+            "n_transitions": len(self.transitions),
+        }
+
+    # -- commands -------------------------------------------------------------------
+    def point(self, target_x: float) -> tuple[bool, str]:
+        """Point the spot at ``target_x`` (m on the PSD).
+
+        From IDLE or COARSE: the coarse stage is (re)started towards the new
+        target (a slew in progress is retargeted). From FINE or HOLD with the
+        spot on the PSD: the fine stage is restarted with the new target (it
+        moves the spot itself; it falls back to COARSE if it cannot). Rejected
+        in FAULT (reset it first) and for a target outside the hand-off circle
+        (``capture_radius - handoff_margin``). Takes effect at the next
+        :meth:`step`.
+        """
+        if self._phase is Phase.FAULT:
+            return False, f"in fault ({self._fault_reason}): reset_fault() first"
+        lim = self.rig.capture_radius - self.params["handoff_margin"]
+        if not _finite(target_x) or abs(float(target_x)) > lim:
+            return False, f"target_x {target_x!r} must be finite and within +/-{lim:g} m"
+        self._pending_cmd = ("point", float(target_x))
+        return True, f"pointing at x = {float(target_x):.6g} m"
+
+    def stop(self) -> tuple[bool, str]:
+        """Stop pointing: IDLE, 0 V (at the next :meth:`step`). In FAULT the fault stays latched."""
+        if self._phase is Phase.FAULT:
+            return True, "fault latched: output is already 0 V; reset_fault() to clear"
+        self._pending_cmd = ("stop", None)
+        return True, "stopping: IDLE, 0 V"
+
+    def reset_fault(self) -> tuple[bool, str]:
+        """Clear a fault: FAULT -> IDLE (immediately). Rejected when not in FAULT."""
+        if self._phase is not Phase.FAULT:
+            return False, f"not in fault (phase {self._phase.value})"
+        t = self._t if self._t is not None else 0.0
+        reason = self._fault_reason
+        self._fault_reason = ""
+        self._go(t, Phase.IDLE, f"fault reset (was: {reason})")
+        self._reset_freshness(t)
+        return True, "fault cleared: IDLE"
+
+    # -- the sample -------------------------------------------------------------------
+    def step(
+        self,
+        t: float,
+        *,
+        psd_valid: bool | None,
+        psd_x: float | None,
+        hub_angle: float | None,
+        strain_a: float | None,
+        strain_b: float | None,
+        coarse_cmd: float,
+        fine_cmd: float,
+        fine_fallback: bool = False,
+        coarse_done: bool | None = None,
+    ) -> float:
+        """One sample: decide the phase and return the command to send (V, on a DAC level).
+
+        Parameters
+        ----------
+        t : float
+            Sample time, s.
+        psd_valid : bool or None
+            PSD in range; None when no fresh PSD sample arrived this period.
+        psd_x : float or None
+            PSD x reading, m (NaN or None when not in range).
+        hub_angle, strain_a, strain_b : float or None
+            Encoder (rad) and gauge readings; None when no fresh sample arrived.
+        coarse_cmd, fine_cmd : float
+            The stages' commands for this sample, V.
+        fine_fallback : bool
+            The fine stage asks to hand back (its ``status()['fallback']``).
+        coarse_done : bool or None
+            The coarse stage's slew is over (:attr:`CoarseController.slew_done`);
+            when given, the hand-off to FINE also waits for it (a short slew can
+            look quiet to the sensors before its end). None: not checked.
+        """
+        t = float(t)
+        if self._t is None:
+            self._reset_freshness(t)
+        self._t = t
+        p = self.params
+        r = self.rig
+        # --- sensor bookkeeping
+        if hub_angle is not None:
+            self._fresh["encoder"] = t
+            self._hub = float(hub_angle) if _finite(hub_angle) else float("nan")
+        if strain_a is not None and strain_b is not None:
+            self._fresh["strain"] = t
+        if psd_valid is not None:
+            self._fresh["psd"] = t
+            self._psd_valid = bool(psd_valid)
+            self._psd_x = float(psd_x) if (psd_valid and psd_x is not None) else float("nan")
+        # --- operator commands
+        if self._pending_cmd is not None and self._phase is not Phase.FAULT:
+            cmd, arg = self._pending_cmd
+            self._pending_cmd = None
+            if cmd == "point":
+                self._target = arg
+                if self._phase in (Phase.FINE, Phase.HOLD) and self._psd_valid:
+                    self._go(t, Phase.FINE, f"point({arg:.6g})", restart=True)
+                else:
+                    self._go(t, Phase.COARSE, f"point({arg:.6g})")
+            elif cmd == "stop" and self._phase is not Phase.IDLE:
+                self._go(t, Phase.IDLE, "stop()")
+        elif self._pending_cmd is not None:
+            self._pending_cmd = None
+        if not self._started:
+            self._started = True
+            if p["autostart"] and self._phase is Phase.IDLE:
+                self._go(t, Phase.COARSE, "autostart")
+        # --- faults (every phase but FAULT)
+        if self._phase is not Phase.FAULT:
+            why = self._fault_check(t, hub_angle, strain_a, strain_b, coarse_cmd, fine_cmd)
+            if why:
+                self._fault_reason = why
+                self._go(t, Phase.FAULT, why)
+        # --- phase logic
+        ph = self._phase
+        if ph is Phase.COARSE:
+            self._coarse_logic(t, strain_a, strain_b, coarse_done)
+        elif ph in (Phase.FINE, Phase.HOLD):
+            self._fine_logic(t, fine_fallback)
+        # --- the command
+        entered = bool(self.transitions) and self.transitions[-1][0] == t
+        if self._phase in (Phase.IDLE, Phase.FAULT):
+            u = 0.0
+        elif entered:
+            u = self._u_last  # the new stage drives from the next sample
+        elif self._phase is Phase.COARSE:
+            u = float(coarse_cmd)
+        else:
+            u = float(fine_cmd)
+        u = float(self._dac(u)) if math.isfinite(u) else 0.0
+        self._u_last = u
+        return u
+
+    # -- internals ---------------------------------------------------------------------------
+    def _reset_freshness(self, t: float) -> None:
+        for k in self._fresh:
+            self._fresh[k] = t
+
+    def _fault_check(self, t, hub_angle, strain_a, strain_b, coarse_cmd, fine_cmd) -> str:
+        p = self.params
+        for name, last in self._fresh.items():
+            if last is not None and t - last > p["sensor_timeout"] + 1e-9:
+                return f"sensor timeout: no {name} sample for {t - last:.3f} s"
+        if hub_angle is not None:
+            if not _finite(hub_angle):
+                return "non-finite encoder reading"
+            if abs(float(hub_angle)) > p["fault_hub_travel"]:
+                return f"hub angle {float(hub_angle):.4f} rad beyond the travel limit {p['fault_hub_travel']:g} rad"
+        if strain_a is not None and strain_b is not None:
+            if not (_finite(strain_a) and _finite(strain_b)):
+                return "non-finite strain reading"
+            s = max(abs(float(strain_a)), abs(float(strain_b)))
+            if s > p["fault_strain"]:
+                return f"strain {s * 1e6:.1f} microstrain beyond the limit {p['fault_strain'] * 1e6:.1f}"
+        if self._psd_valid and not _finite(self._psd_x):
+            return "non-finite PSD reading while in range"
+        act = self.active
+        if act == "coarse" and not _finite(coarse_cmd):
+            return "non-finite coarse command"
+        if act == "fine" and not _finite(fine_cmd):
+            return "non-finite fine command"
+        if self._phase is Phase.COARSE and p["coarse_timeout"] > 0 and t - self._since > p["coarse_timeout"]:
+            return f"coarse stage did not hand off within {p['coarse_timeout']:g} s"
+        return ""
+
+    def _coarse_logic(self, t: float, strain_a, strain_b, coarse_done) -> None:
+        p = self.params
+        r = self.rig
+        ok = self._psd_valid and _finite(self._psd_x) and abs(self._psd_x) <= r.capture_radius - p["handoff_margin"]
+        if coarse_done is not None and not coarse_done:
+            ok = False
+        if ok and strain_a is not None and strain_b is not None:
+            ok = max(abs(float(strain_a)), abs(float(strain_b))) <= p["handoff_max_strain"]
+        if ok and _finite(self._hub):
+            lo, hi = min(self._cap_lo, self._hub), max(self._cap_hi, self._hub)
+            if hi - lo > p["handoff_max_hub_motion"]:
+                # the hub is still moving: the window restarts here
+                self._cap_n, lo, hi = 0, self._hub, self._hub
+            self._cap_lo, self._cap_hi = lo, hi
+        if ok:
+            self._cap_n += 1
+            n = self._cap_n
+            self._detail = f"spot captured, settling ({n}/{p['handoff_samples']})"
+            if n >= p["handoff_samples"]:
+                self._handover_at = t
+                self._go(t, Phase.FINE, f"spot within {(r.capture_radius - p['handoff_margin']) * 1e3:.1f} mm and rig quiet for {n} samples")
+        else:
+            self._cap_n = 0
+            self._cap_lo, self._cap_hi = math.inf, -math.inf
+            self._detail = "slewing: spot not yet captured" if not self._psd_valid else "spot on the PSD, waiting for the rig to settle"
+
+    def _fine_logic(self, t: float, fine_fallback: bool) -> None:
+        p = self.params
+        r = self.rig
+        if self._psd_valid and _finite(self._psd_x):
+            self._lost_n = 0
+        else:
+            self._lost_n += 1
+        if self._lost_n >= p["lost_samples"]:
+            self._go(t, Phase.COARSE, f"spot lost for {self._lost_n} samples")
+            return
+        if fine_fallback:
+            self._go(t, Phase.COARSE, "fine stage fell back")
+            return
+        inside = self._psd_valid and abs(self._psd_x - self._target) <= r.fine_bound
+        if self._phase is Phase.FINE:
+            if inside:
+                if self._in_since is None:
+                    self._in_since = t
+                if t - self._in_since >= p["hold_settle_time"] - 1e-9:
+                    self._go(t, Phase.HOLD, f"within {r.fine_bound * 1e6:.0f} um for {t - self._in_since:.2f} s")
+                    return
+                self._detail = f"within bound for {t - self._in_since:.2f} s"
+            else:
+                self._in_since = None
+                self._detail = "fine pointing" if self._psd_valid else f"spot lost ({self._lost_n} samples)"
+        else:  # HOLD
+            if inside:
+                self._out_n = 0
+                self._detail = "holding in spec"
+            else:
+                self._out_n += 1
+                self._detail = f"outside the bound ({self._out_n}/{p['hold_exit_samples']})"
+                if self._out_n >= p["hold_exit_samples"]:
+                    self._go(t, Phase.FINE, f"outside {r.fine_bound * 1e6:.0f} um for {self._out_n} samples")
+
+    def _go(self, t: float, new: Phase, reason: str, *, restart: bool = False) -> None:
+        old = self._phase
+        if new is old and new is not Phase.COARSE and not restart:
+            return
+        self.transitions.append((t, old, new, reason))
+        self._phase = new
+        self._since = t
+        self._detail = reason
+        self._cap_n = 0
+        self._cap_lo, self._cap_hi = math.inf, -math.inf
+        self._lost_n = 0
+        self._out_n = 0
+        self._in_since = None
+        old_stage = {Phase.COARSE: "coarse", Phase.FINE: "fine", Phase.HOLD: "fine"}.get(old)
+        new_stage = {Phase.COARSE: "coarse", Phase.FINE: "fine", Phase.HOLD: "fine"}.get(new)
+        if old_stage == new_stage and new is not Phase.COARSE and not restart:
+            return  # FINE <-> HOLD: the fine stage keeps driving
+        hub = self._hub
+        if old_stage is not None and old_stage != new_stage:
+            self._request(StageRequest("stop", old_stage, t, reason, hub_angle=hub))
+        if new_stage == "coarse":
+            self._request(
+                StageRequest("start", "coarse", t, reason, hub_angle=hub, u_applied=self._u_last, target_x=self._target, target_angle=self.target_angle)
+            )
+        elif new_stage == "fine":
+            self._request(StageRequest("start", "fine", t, reason, hub_angle=hub, u_applied=self._u_last, target_x=self._target))
+
+    def _request(self, rq: StageRequest) -> None:
+        self._requests.append(rq)
+        if self._on_request is not None:
+            self._on_request(rq)

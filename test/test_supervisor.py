@@ -1,0 +1,268 @@
+"""The supervisor's state machine on synthetic readings (no plant: exact, fast).
+
+Checked: autostart and point(); the hand-off's hysteresis (the spot well
+inside the range, the hub at rest and the beams quiet for a number of
+consecutive samples, and the coarse slew over); bumpless transfer (the
+command is held over the transition sample and the fine stage is started from
+it: no jump beyond one DAC step); the spot lost -> COARSE; FINE <-> HOLD on
+the fine bound; faults (non-finite commands and readings, strain and travel
+limits, sensor timeouts) with 0 V out, and reset; the command saturated and
+on the DAC's levels.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hubbeam_ros.control.supervisor import PARAMS, Phase, StageRequest, Supervisor
+from hubbeam_ros.parameters import node_defaults
+from hubbeam_ros.rig import load_rig
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return load_rig()
+
+
+class Feed:
+    """Steps a supervisor at 1 kHz with readings that default to a quiet rig, spot at x."""
+
+    def __init__(self, sup: Supervisor, rig) -> None:
+        self.sup, self.rig, self.k = sup, rig, 0
+        self.requests: list[StageRequest] = []
+
+    def __call__(self, n=1, *, x=0.0, valid=True, hub=0.0, sa=0.0, sb=0.0, coarse=0.3, fine=0.0, **kw):
+        u = None
+        for _ in range(n):
+            t = self.k * self.rig.dt
+            u = self.sup.step(t, psd_valid=valid, psd_x=(x if valid else None), hub_angle=hub, strain_a=sa,
+                              strain_b=sb, coarse_cmd=coarse, fine_cmd=fine, **kw)
+            self.requests += self.sup.take_requests()
+            self.k += 1
+        return u
+
+
+def _to_fine(rig, params=None):
+    sup = Supervisor(rig, params)
+    f = Feed(sup, rig)
+    f(1, valid=False)  # autostart
+    f(sup.params["handoff_samples"], x=1e-3)
+    assert sup.phase is Phase.FINE
+    return sup, f
+
+
+def test_parameter_file_and_phase_names():
+    vals = node_defaults("supervisor", PARAMS, subset=True)
+    assert set(vals) == {p.name for p in PARAMS}
+    assert [p.value for p in Phase] == ["idle", "coarse", "fine", "hold", "fault"]
+    assert str(Phase.HOLD) == "hold" and Phase.FINE == "fine"
+
+
+def test_autostart_enters_coarse_and_requests_a_coarse_start(rig):
+    sup = Supervisor(rig)
+    f = Feed(sup, rig)
+    u = f(1, valid=False, hub=0.4)
+    assert sup.phase is Phase.COARSE and sup.active == "coarse"
+    assert u == 0.0  # the coarse stage drives from the next sample
+    (rq,) = f.requests
+    assert (rq.action, rq.stage) == ("start", "coarse")
+    assert rq.hub_angle == 0.4 and rq.target_angle == pytest.approx(sup.target_x / rig.D)
+    assert f(1, valid=False, coarse=0.5) == pytest.approx(0.5, abs=rig.dac_lsb)
+    assert sup.transitions[0][1:3] == (Phase.IDLE, Phase.COARSE)
+
+
+def test_without_autostart_idle_until_point(rig):
+    sup = Supervisor(rig, {"autostart": False})
+    f = Feed(sup, rig)
+    assert f(10, valid=False) == 0.0 and sup.phase is Phase.IDLE
+    ok, msg = sup.point(0.02)  # outside the PSD range
+    assert not ok and "within" in msg
+    ok, _ = sup.point(0.003)
+    assert ok
+    f(1, valid=False)
+    assert sup.phase is Phase.COARSE and f.requests[-1].target_angle == pytest.approx(0.003 / rig.D)
+
+
+def test_handoff_hysteresis_and_quiet_rig(rig):
+    sup = Supervisor(rig)
+    f = Feed(sup, rig)
+    n = sup.params["handoff_samples"]
+    edge = rig.capture_radius - sup.params["handoff_margin"]
+    f(1, valid=False)
+    # in range but outside the hand-off circle: no hand-off however long
+    f(3 * n, x=edge + 0.5e-3)
+    assert sup.phase is Phase.COARSE
+    # inside, but one sample short; then one invalid sample restarts the count
+    f(n - 1, x=edge - 0.5e-3)
+    assert sup.phase is Phase.COARSE
+    f(1, valid=False)
+    f(n - 1, x=1e-3)
+    assert sup.phase is Phase.COARSE
+    # the hub still moving (encoder ramps over 2x the allowed span): no hand-off
+    span = sup.params["handoff_max_hub_motion"]
+    f(1, valid=False)
+    for k in range(n):
+        f(1, x=1e-3, hub=k * 2 * span / n)
+    assert sup.phase is Phase.COARSE
+    # the beams ringing above the quiet level: no hand-off
+    f(n, x=1e-3, sa=2 * sup.params["handoff_max_strain"])
+    assert sup.phase is Phase.COARSE
+    # the coarse slew not over: no hand-off; once over: hand-off after n samples
+    f(2 * n, x=1e-3, coarse_done=False)
+    assert sup.phase is Phase.COARSE
+    f(n - 1, x=1e-3, coarse_done=True)
+    assert sup.phase is Phase.COARSE
+    f(1, x=1e-3, coarse_done=True)
+    assert sup.phase is Phase.FINE and sup.active == "fine"
+    assert sup.handover_at == pytest.approx((f.k - 1) * rig.dt)
+
+
+def test_bumpless_transfer_to_a_fine_stage_that_starts_from_the_applied_command(rig):
+    """Command continuity across the hand-over: at most one DAC step of jump.
+
+    The coarse stage holds 0.3137 V when the hand-off fires. The transition
+    sample repeats the last applied command; the fine start request carries
+    it; a fine stage that starts from it (returns it) continues seamlessly.
+    """
+    sup = Supervisor(rig)
+    f = Feed(sup, rig)
+    f(1, valid=False)
+    n = sup.params["handoff_samples"]
+    us = [f(1, x=1e-3, coarse=0.3137) for _ in range(n - 1)]
+    # the last qualifying sample, without taking the requests: the pending fine start is visible
+    t = f.k * rig.dt
+    us.append(sup.step(t, psd_valid=True, psd_x=1e-3, hub_angle=0.0, strain_a=0.0, strain_b=0.0, coarse_cmd=0.3137, fine_cmd=0.0))
+    f.k += 1
+    assert sup.phase is Phase.FINE
+    rq = sup.fine_start_request
+    assert rq is not None and rq.stage == "fine" and rq.action == "start" and rq.t == t
+    f.requests += sup.take_requests()
+    assert sup.fine_start_request is None
+    assert rq.u_applied == us[-2] == us[-1]  # held over the transition sample
+    assert abs(us[-1] - 0.3137) <= rig.dac_lsb / 2  # on a DAC level
+    nxt = [f(1, x=1e-3, coarse=0.9, fine=rq.u_applied) for _ in range(5)]  # the fine stage starts from it
+    assert max(abs(np.diff([us[-1]] + nxt))) <= rig.dac_lsb
+    starts = [r for r in f.requests if r.action == "start"]
+    stops = [r for r in f.requests if r.action == "stop"]
+    assert [r.stage for r in starts] == ["coarse", "fine"] and [r.stage for r in stops] == ["coarse"]
+
+
+def test_spot_lost_falls_back_to_coarse(rig):
+    sup, f = _to_fine(rig)
+    m = sup.params["lost_samples"]
+    f(m - 1, valid=False, hub=0.01)
+    assert sup.phase is Phase.FINE  # hysteresis: a few missing readings are tolerated
+    f(1, x=0.0)
+    f(m - 1, valid=False, hub=0.01)
+    assert sup.phase is Phase.FINE
+    f(1, valid=False, hub=0.01)
+    assert sup.phase is Phase.COARSE and sup.active == "coarse"
+    rq = f.requests[-1]
+    assert (rq.action, rq.stage, rq.hub_angle) == ("start", "coarse", 0.01)
+    assert any(r.action == "stop" and r.stage == "fine" for r in f.requests)
+
+
+def test_point_in_fine_or_hold_restarts_the_fine_stage_with_the_new_target(rig):
+    sup, f = _to_fine(rig)
+    u_before = f(1, x=1e-3, fine=0.2)
+    n_req = len(f.requests)
+    ok, _ = sup.point(2e-3)
+    assert ok
+    u = f(1, x=1e-3, fine=0.4)  # the restart sample (the next step) holds the command
+    assert sup.phase is Phase.FINE and u == u_before
+    assert f(1, x=1e-3, fine=0.4) == pytest.approx(0.4, abs=rig.dac_lsb)
+    new = f.requests[n_req:]
+    assert [(r.action, r.stage) for r in new] == [("start", "fine")]
+    assert new[0].target_x == 2e-3 and new[0].u_applied == u_before
+    # with the spot off the PSD, point() goes back to the coarse stage
+    sup.point(-1e-3)
+    f(1, valid=False)
+    assert sup.phase is Phase.COARSE and f.requests[-1].target_angle == pytest.approx(-1e-3 / rig.D)
+
+
+def test_fine_fallback_hands_back_to_coarse(rig):
+    sup, f = _to_fine(rig)
+    f(1, x=0.0, fine_fallback=True)
+    assert sup.phase is Phase.COARSE
+
+
+def test_fine_to_hold_and_back(rig):
+    sup, f = _to_fine(rig)
+    settle = sup.params["hold_settle_time"]
+    inside = 0.5 * rig.fine_bound
+    f(int(round(settle / rig.dt)), x=inside)  # the first inside sample starts the clock
+    assert sup.phase is Phase.FINE
+    f(1, x=inside)
+    assert sup.phase is Phase.HOLD and sup.status()["in_spec"]
+    # the fine stage keeps driving in HOLD: no stage requests at FINE <-> HOLD
+    n_req = len(f.requests)
+    assert f(1, x=inside, fine=0.25) == pytest.approx(0.25, abs=rig.dac_lsb)
+    out = 2 * rig.fine_bound
+    f(sup.params["hold_exit_samples"] - 1, x=out)
+    assert sup.phase is Phase.HOLD and not sup.status()["in_spec"]
+    f(1, x=out)
+    assert sup.phase is Phase.FINE
+    assert len(f.requests) == n_req
+
+
+@pytest.mark.parametrize("bad", [
+    {"coarse": float("nan")},
+    {"hub": float("nan")},
+    {"sa": float("inf")},
+    {"sb": 1.9e-4},
+    {"hub": 0.9},
+])
+def test_faults_give_zero_volts_until_reset(rig, bad):
+    sup = Supervisor(rig)
+    f = Feed(sup, rig)
+    f(5, valid=False)
+    assert f(1, valid=False, coarse=0.5) != 0.0
+    u = f(1, valid=False, **{**{"coarse": 0.5}, **bad})
+    assert sup.phase is Phase.FAULT and u == 0.0
+    assert sup.status()["fault_reason"]
+    assert f(10, valid=False, coarse=0.5) == 0.0
+    assert not sup.point(0.0)[0]
+    ok, _ = sup.reset_fault()
+    assert ok and sup.phase is Phase.IDLE
+    assert not sup.reset_fault()[0]
+    assert f(3, valid=False, coarse=0.5) == 0.0  # IDLE: no autostart after a reset
+
+
+def test_fault_on_non_finite_fine_command_and_sensor_timeout(rig):
+    sup, f = _to_fine(rig)
+    assert f(1, x=0.0, fine=float("nan")) == 0.0 and sup.phase is Phase.FAULT
+    sup2 = Supervisor(rig)
+    f2 = Feed(sup2, rig)
+    f2(3, valid=False)
+    limit = sup2.params["sensor_timeout"]
+    n = int(round(limit / rig.dt))
+    f2(n, valid=False, hub=None)  # encoder silent, exactly the timeout
+    assert sup2.phase is Phase.COARSE
+    f2(1, valid=False, hub=None)
+    assert sup2.phase is Phase.FAULT and "encoder" in sup2.status()["fault_reason"]
+
+
+def test_stop_and_command_limits(rig):
+    sup = Supervisor(rig)
+    f = Feed(sup, rig)
+    f(1, valid=False)
+    u = f(1, valid=False, coarse=25.0)
+    assert rig.v_max - rig.dac_lsb - 1e-12 <= u <= rig.v_max  # saturated: the DAC's top level
+    u = f(1, valid=False, coarse=-0.123456)
+    assert abs(u / rig.dac_lsb - round(u / rig.dac_lsb)) < 1e-9  # on a DAC level
+    ok, _ = sup.stop()
+    assert ok
+    assert f(1, valid=False, coarse=0.5) == 0.0 and sup.phase is Phase.IDLE
+    st = sup.status()
+    assert {"phase", "detail", "time_in_phase", "in_spec"} <= set(st) and st["phase"] == "idle"
+    assert all(len(tr) == 4 for tr in sup.transitions)
+
+
+def test_on_request_callback(rig):
+    got = []
+    sup = Supervisor(rig, on_request=got.append)
+    Feed(sup, rig)(1, valid=False)
+    assert got and got[0].stage == "coarse" and math.isfinite(got[0].t)
