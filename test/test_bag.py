@@ -2,29 +2,26 @@
 
 What is checked: round trips through MCAP and sqlite3 give back every value
 bit for bit (CDR carries float64 unchanged: tolerance 0) and every time to the
-nanosecond; independent readers (rosbags' AnyReader, the ``mcap`` library with
-CRC validation) accept the files; metadata.yaml is version 9 with the offered
-QoS the recorder would store; the generated CDR serializer is byte-equal to
-rosbags' for every type of the typestore; errors are typed and name what is
-wrong.
+nanosecond; rosbags' AnyReader accepts the bags; metadata.yaml is version 9
+with the offered QoS the recorder would store; errors are typed and name what
+is wrong; the public names stay importable from this module. The MCAP format
+itself is checked in test_mcap.py, the generated CDR serializer in
+test_cdr.py.
 """
 
 from __future__ import annotations
 
 import math
-import random
-import string
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
-from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from hubbeam_ros.runtime import bag as B
+from hubbeam_ros.runtime import cdr as C
 from hubbeam_ros.runtime import messages as M
 from hubbeam_ros.runtime.errors import (
     BagError,
@@ -174,98 +171,6 @@ def test_metadata_is_jazzy_v9_with_recorded_qos(run):
         assert q["deadline"] == q["lifespan"] == q["liveliness_lease_duration"] == {"sec": 9223372036, "nsec": 854775807}
 
 
-def test_mcap_library_reads_schemas_channels_and_crcs(tmp_path):
-    path = tmp_path / "bag"
-    v = _write_run(path, "mcap", n=3000)
-    with open(path / "bag.mcap", "rb") as f:
-        reader = make_reader(f, validate_crcs=True)
-        summary = reader.get_summary()
-        schemas = {s.name: s for s in summary.schemas.values()}
-        assert set(schemas) == {M.JOINT_STATE, M.STRAIN_GAUGES, M.PSD_SPOT, M.MOTOR_COMMAND, M.PLANT_TRUTH,
-                                M.POINTING_STATUS, M.DIAGNOSTIC_ARRAY}
-        assert all(s.encoding == "ros2msg" for s in schemas.values())
-        assert schemas[M.PSD_SPOT].data.decode().startswith("std_msgs/Header header\nfloat64 x\nfloat64 y\nbool in_range")
-        channels = {c.topic: c for c in summary.channels.values()}
-        assert channels["/hubbeam/psd"].message_encoding == "cdr"
-        assert "reliability: best_effort" in channels["/hubbeam/psd"].metadata["offered_qos_profiles"]
-        counts = summary.statistics.channel_message_counts
-        assert counts[channels["/hubbeam/strain"].id] == 3000 and summary.statistics.chunk_count >= 2
-        assert [m.name for m in reader.iter_metadata()] == ["rosbag2"]
-        got = [M.typestore().deserialize_cdr(msg.data, M.STRAIN_GAUGES).strain_a
-               for _, _, msg in reader.iter_messages(topics=["/hubbeam/strain"])]
-    assert got == v["sa"].tolist()
-
-
-def test_mcap_indexes_point_at_their_records(tmp_path):
-    """Indexed readers (ros2 bag's C++ reader) seek by chunk and message indexes: check every offset."""
-    import struct
-
-    from mcap.records import Chunk, ChunkIndex
-    from mcap.stream_reader import StreamReader
-
-    path = tmp_path / "idx"
-    _write_run(path, "mcap", n=3000)
-    raw = (path / "idx.mcap").read_bytes()
-    with open(path / "idx.mcap", "rb") as f:
-        records = list(StreamReader(f, emit_chunks=True, validate_crcs=True).records)
-    chunks = [r for r in records if isinstance(r, Chunk)]
-    index = [r for r in records if isinstance(r, ChunkIndex)]
-    assert len(chunks) == len(index) >= 2
-    checked = 0
-    for ci, chunk in zip(index, chunks):
-        assert raw[ci.chunk_start_offset] == 0x06
-        assert struct.unpack_from("<Q", raw, ci.chunk_start_offset + 1)[0] + 9 == ci.chunk_length
-        assert (ci.message_start_time, ci.message_end_time) == (chunk.message_start_time, chunk.message_end_time)
-        for cid, off in ci.message_index_offsets.items():
-            assert raw[off] == 0x07
-            ch, nbytes = struct.unpack_from("<HI", raw, off + 9)
-            assert ch == cid
-            for log_time, offset in struct.iter_unpack("<QQ", raw[off + 15 : off + 15 + nbytes]):
-                assert chunk.data[offset] == 0x05
-                ch, _seq, t = struct.unpack_from("<HIQ", chunk.data, offset + 9)
-                assert (ch, t) == (cid, log_time)
-                assert chunk.message_start_time <= t <= chunk.message_end_time
-                checked += 1
-    assert checked == 3000 * 6 + 30  # every message of every channel (30 diagnostics)
-
-
-def test_zstd_chunks_round_trip(tmp_path):
-    path = tmp_path / "z"
-    v = _write_run(path, "mcap", n=500, compression="zstd")
-    assert np.array_equal(B.read_bag(path, ["motor/cmd"])["motor/cmd"]["voltage"], v["v"])
-    with open(path / "z.mcap", "rb") as f:
-        assert sum(1 for _ in make_reader(f, validate_crcs=True).iter_messages(topics=["/hubbeam/psd"])) == 500
-    with AnyReader([path]) as reader:
-        assert reader.topics["/hubbeam/psd"].msgcount == 500
-
-
-@pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
-def test_mcap_from_another_writer_reads_the_same(tmp_path, compression):
-    """The same bag re-written by the mcap library (its chunking, lz4/zstd) reads identically."""
-    from mcap.writer import CompressionType, Writer
-
-    src = tmp_path / "src"
-    _write_run(src, "mcap", n=400)
-    dst = tmp_path / "dst"
-    dst.mkdir()
-    (dst / "metadata.yaml").write_text((src / "metadata.yaml").read_text().replace("src.mcap", "dst.mcap"))
-    with open(src / "src.mcap", "rb") as f, open(dst / "dst.mcap", "wb") as g:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        w = Writer(g, chunk_size=64 * 1024, compression=CompressionType[compression.upper()])
-        w.start(profile="ros2", library="mcap-python")
-        for s in summary.schemas.values():
-            assert w.register_schema(s.name, s.encoding, s.data) == s.id
-        for c in summary.channels.values():
-            assert w.register_channel(c.topic, c.message_encoding, c.schema_id, c.metadata) == c.id
-        for _, ch, msg in reader.iter_messages(log_time_order=False):
-            w.add_message(ch.id, msg.log_time, msg.data, msg.publish_time)
-        w.finish()
-    a, b = B.read_bag(src), B.read_bag(dst)
-    for name, td in a.topics.items():
-        assert np.array_equal(td.record_ns, b.topics[name].record_ns) and td._raws == b.topics[name]._raws, name
-
-
 def test_fdds_style_trailing_padding_is_read(tmp_path):
     """RMWs pad the CDR payload to 4 bytes; the reader tolerates up to 3 bytes."""
     path = tmp_path / "pad"
@@ -400,71 +305,6 @@ def test_exception_aborts_the_bag(tmp_path):
         B.read_bag(path)
 
 
-# -- the generated serializer against rosbags', for every type ----------------------------
-_INTS = {"byte": (-128, 127), "char": (0, 255), "int8": (-128, 127), "uint8": (0, 255), "int16": (-2**15, 2**15 - 1),
-         "uint16": (0, 2**16 - 1), "int32": (-2**31, 2**31 - 1), "uint32": (0, 2**32 - 1),
-         "int64": (-2**63, 2**63 - 1), "uint64": (0, 2**64 - 1)}
-
-
-def _sample(store, msgtype: str, rnd: random.Random):
-    """A message of ``msgtype`` with random values, strings and sequence lengths."""
-    def value(desc):
-        kind = desc[0]
-        if kind == Nodetype.NAME:
-            return _sample(store, desc[1], rnd)
-        if kind == Nodetype.BASE:
-            typ = desc[1][0]
-            if typ == "string":
-                return "".join(rnd.choices(string.ascii_letters, k=rnd.randint(0, 9)))
-            if typ == "bool":
-                return rnd.random() < 0.5
-            if typ in ("float32", "float64"):
-                return float(np.float32(rnd.uniform(-1e3, 1e3))) if typ == "float32" else rnd.uniform(-1e3, 1e3)
-            return rnd.randint(*_INTS[typ])
-        sub, length = desc[1]
-        count = length if kind == Nodetype.ARRAY else rnd.randint(0, 3)
-        if sub[0] == Nodetype.BASE and sub[1][0] != "string":
-            typ = sub[1][0]
-            dt = B._PRIM[typ][2]
-            if typ in ("float32", "float64"):
-                return np.array([rnd.uniform(-1e3, 1e3) for _ in range(count)], dtype=dt)
-            if typ == "bool":
-                return np.array([rnd.random() < 0.5 for _ in range(count)], dtype=dt)
-            lo, hi = _INTS[typ]
-            return np.array([rnd.randint(lo, hi) for _ in range(count)], dtype=dt)
-        return [value(sub) for _ in range(count)]
-
-    fields = store.get_msgdef(msgtype).fields
-    return store.types[msgtype](*[value(desc) for _, desc in fields])
-
-
-def test_generated_serializer_is_byte_equal_to_rosbags_for_every_type():
-    store = M.typestore()
-    rnd = random.Random(3)
-    generated = 0
-    for msgtype in sorted(store.fielddefs):
-        ser = B.cdr_serializer(msgtype, store)
-        generated += hasattr(ser, "source")
-        for _ in range(3):  # different string/sequence lengths exercise the alignment
-            msg = _sample(store, msgtype, rnd)
-            assert ser(msg) == bytes(store.serialize_cdr(msg, msgtype, little_endian=True)), msgtype
-    assert generated > 100  # most Jazzy types are flat
-    assert hasattr(B.cdr_serializer(M.JOINT_STATE), "source") and not hasattr(B.cdr_serializer(M.DIAGNOSTIC_ARRAY), "source")
-
-
-def test_generated_serializer_accepts_lists_and_checks_array_length():
-    store = M.typestore()
-    ser = B.cdr_serializer(M.JOINT_STATE, store)
-    msg = M.joint_state(3, 0.5)
-    as_list = M.joint_state(3, 0.5)
-    as_list.position = [0.5]
-    assert ser(as_list) == ser(msg)
-    imu = _sample(store, "sensor_msgs/msg/Imu", random.Random(1))
-    imu.orientation_covariance = np.zeros(8)
-    with pytest.raises(ValueError, match="array of 9 expected"):
-        B.cdr_serializer("sensor_msgs/msg/Imu", store)(imu)
-
-
 def test_stamp_and_t_for_types_without_header(tmp_path):
     path = tmp_path / "nohdr"
     with B.BagWriter(path) as bag:
@@ -474,3 +314,21 @@ def test_stamp_and_t_for_types_without_header(tmp_path):
     td = B.read_bag(path, ["gain"])["gain"]
     assert td.stamp_ns.tolist() == td.record_ns.tolist() == [5 * MS, 6 * MS, 7 * MS]
     assert td.t.tolist() == [0.0, 1e-3, 2e-3] and math.isclose(B.read_bag(path).duration_s, 2e-3)
+
+
+def test_public_names_are_importable_from_bag():
+    from hubbeam_ros.runtime.bag import (  # noqa: F401
+        DEFAULT_NAMESPACE,
+        EXPECTED_TYPES,
+        QOS_PROFILES,
+        STORAGES,
+        BagData,
+        BagWriter,
+        TopicData,
+        cdr_serializer,
+        offered_qos,
+        read_bag,
+    )
+
+    assert all(hasattr(B, name) for name in B.__all__)
+    assert cdr_serializer is C.cdr_serializer

@@ -11,13 +11,14 @@ offers the same reliability and durability again.
 
 Two fast paths keep 1 kHz x ~8 topics cheap:
 
-- :func:`cdr_serializer` compiles, per message type, a serializer built on one
-  cached :class:`struct.Struct` per shape (string and sequence lengths); it is
-  tested byte-for-byte against ``typestore.serialize_cdr``. Types it cannot
-  flatten (sequences of messages) use rosbags' serializer.
-- MCAP storage is written by :class:`_McapStorage`, a plain implementation of
-  the MCAP spec (chunks, message indexes, summary with CRCs) plugged into
-  rosbags' Writer in place of its own MCAP storage.
+- :func:`cdr_serializer` (from :mod:`hubbeam_ros.runtime.cdr`) compiles, per
+  message type, a serializer built on one cached :class:`struct.Struct` per
+  shape (string and sequence lengths); it is tested byte-for-byte against
+  ``typestore.serialize_cdr``. Types it cannot flatten (sequences of
+  messages) use rosbags' serializer.
+- MCAP storage is written by :class:`hubbeam_ros.runtime.mcap.McapStorage`, a
+  plain implementation of the MCAP spec (chunks, message indexes, summary
+  with CRCs) plugged into rosbags' Writer in place of its own MCAP storage.
 
 Reading
 -------
@@ -29,7 +30,10 @@ definitions) and returns :class:`BagData`: per topic, integer ``stamp_ns``
 the bag's earliest record time, and one numpy column per scalar field
 (``strain_a``, ``x``, ``in_range``, ``voltage``, ...; ``position`` of joint
 ``'hub'`` for JointState). Any topic's deserialized messages are available
-too (:meth:`TopicData.messages`, lazily).
+too (:meth:`TopicData.messages`, lazily). Plain MCAP bags are read by
+:func:`hubbeam_ros.runtime.mcap.mcap_scan`, others through rosbags' Reader;
+flat types are decoded column-wise by
+:func:`hubbeam_ros.runtime.cdr.decode_columns`.
 """
 
 from __future__ import annotations
@@ -37,10 +41,6 @@ from __future__ import annotations
 import functools
 import shutil
 import struct
-import sys
-import weakref
-import zlib
-from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
@@ -62,6 +62,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 
 from . import messages as M
+from .cdr import cdr_serializer, decode_columns
 from .errors import (
     BagError,
     BagExistsError,
@@ -73,6 +74,7 @@ from .errors import (
     TopicNotFoundError,
     TopicTypeError,
 )
+from .mcap import McapStorage, mcap_scan
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -139,476 +141,19 @@ QOS_PROFILES: Mapping[str, Qos] = {
 
 
 # =============================================================================
-# Flattening a message type into primitive leaves (shared by write and read)
+# BagWriter
 # =============================================================================
-_PRIM = {  # ros type -> (struct code, size, numpy dtype); as rosbags' primitives
-    "bool": ("?", 1, np.bool_),
-    "byte": ("b", 1, np.int8),
-    "char": ("B", 1, np.uint8),
-    "int8": ("b", 1, np.int8),
-    "uint8": ("B", 1, np.uint8),
-    "int16": ("h", 2, np.dtype("<i2")),
-    "uint16": ("H", 2, np.dtype("<u2")),
-    "int32": ("i", 4, np.dtype("<i4")),
-    "uint32": ("I", 4, np.dtype("<u4")),
-    "int64": ("q", 8, np.dtype("<i8")),
-    "uint64": ("Q", 8, np.dtype("<u8")),
-    "float32": ("f", 4, np.dtype("<f4")),
-    "float64": ("d", 8, np.dtype("<f8")),
-}
-
-# leaf kinds
-_P, _S, _QP, _QS, _AP = "prim", "str", "seqprim", "seqstr", "arrprim"
-
-
-@dataclass(frozen=True)
-class _Leaf:
-    kind: str
-    path: tuple[str, ...]  # attribute chain from the message
-    ros: str = ""  # primitive type name (prim, seqprim, arrprim)
-    n: int = 0  # array length (arrprim)
-
-    @property
-    def name(self) -> str:
-        return ".".join(self.path)
-
-
-def _flatten(store: Typestore, msgtype: str, prefix: tuple[str, ...] = ()) -> list[_Leaf] | None:
-    """Primitive leaves of ``msgtype`` in CDR order, or None if not flat.
-
-    Supported: primitives, strings, nested messages, fixed arrays and sequences
-    of primitives, sequences of strings. Not: arrays/sequences of messages,
-    arrays of strings, wstrings.
-    """
-    leaves: list[_Leaf] = []
-    for fname, desc in store.get_msgdef(msgtype).fields:
-        path = (*prefix, fname)
-        kind = desc[0]
-        if kind == Nodetype.NAME:
-            sub = _flatten(store, desc[1], path)
-            if sub is None:
-                return None
-            leaves.extend(sub)
-        elif kind == Nodetype.BASE:
-            typ = desc[1][0]
-            if typ == "string":
-                leaves.append(_Leaf(_S, path))
-            elif typ in _PRIM:
-                leaves.append(_Leaf(_P, path, typ))
-            else:
-                return None
-        elif kind == Nodetype.SEQUENCE:
-            sub = desc[1][0]
-            if sub[0] != Nodetype.BASE:
-                return None
-            typ = sub[1][0]
-            if typ == "string":
-                leaves.append(_Leaf(_QS, path))
-            elif typ in _PRIM:
-                leaves.append(_Leaf(_QP, path, typ))
-            else:
-                return None
-        elif kind == Nodetype.ARRAY:
-            sub, length = desc[1]
-            if sub[0] != Nodetype.BASE or sub[1][0] not in _PRIM:
-                return None
-            leaves.append(_Leaf(_AP, path, sub[1][0], length))
-        else:  # pragma: no cover - rosbags has no other node types
-            return None
-    return leaves
-
-
-def _has_header(store: Typestore, msgtype: str) -> bool:
-    fields = store.get_msgdef(msgtype).fields
-    return bool(fields) and fields[0][1][0] == Nodetype.NAME and fields[0][1][1] == M.HEADER
-
-
-# =============================================================================
-# Fast CDR serializer
-# =============================================================================
-_CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: CDR little endian, no options
-_MAX_SHAPES = 4096  # Struct cache per type (distinct string/sequence lengths)
-
-
-def _struct_builder(leaves: list[_Leaf]) -> Callable[[tuple], struct.Struct]:
-    """Function shape-key -> Struct, where the key holds the variable lengths in order."""
-    cache: dict[tuple, struct.Struct] = {}
-
-    def build(key: tuple) -> struct.Struct:
-        it = iter(key)
-        fmt = ["<4s"]
-        pos = 0
-
-        def pad(align: int) -> None:
-            nonlocal pos
-            p = -pos % align
-            if p:
-                fmt.append(f"{p}x")
-                pos += p
-
-        for leaf in leaves:
-            if leaf.kind == _P:
-                code, size, _ = _PRIM[leaf.ros]
-                pad(size)
-                fmt.append(code)
-                pos += size
-            elif leaf.kind == _S:
-                n = next(it)
-                pad(4)
-                fmt.append(f"I{n + 1}s")
-                pos += 5 + n
-            elif leaf.kind in (_QP, _AP):
-                code, size, _ = _PRIM[leaf.ros]
-                if leaf.kind == _QP:
-                    count = next(it)
-                    pad(4)
-                    fmt.append("I")
-                    pos += 4
-                else:
-                    count = leaf.n
-                if count:
-                    pad(size)
-                fmt.append(f"{count * size}s")  # the array's bytes (little endian dtype)
-                pos += count * size
-            else:  # _QS
-                lens = next(it)
-                pad(4)
-                fmt.append("I")
-                pos += 4
-                for n in lens:
-                    pad(4)
-                    fmt.append(f"I{n + 1}s")
-                    pos += 5 + n
-        st = struct.Struct("".join(fmt))
-        if len(cache) >= _MAX_SHAPES:
-            cache.clear()
-        cache[key] = st
-        return st
-
-    build.cache = cache  # type: ignore[attr-defined]
-    return build
-
-
-def _array_bytes(i: int) -> str:
-    """Expression for the little-endian bytes of array/sequence ``q{i}`` (ndarray fast, lists too)."""
-    return f"(q{i}.tobytes() if type(q{i}) is NDARRAY and q{i}.dtype is DT{i} else asarray(q{i}, dtype=DT{i}).tobytes())"
-
-
-def _compile_serializer(leaves: list[_Leaf], msgtype: str) -> Callable[[Any], bytes]:
-    """Generate ``serialize(msg) -> bytes`` for a flat message type."""
-    build = _struct_builder(leaves)
-    lines: list[str] = []
-    objs: dict[tuple[str, ...], str] = {(): "m"}
-
-    def obj(path: tuple[str, ...]) -> str:
-        """Local variable holding the object at ``path`` (parents first)."""
-        if path not in objs:
-            parent = obj(path[:-1])
-            var = f"o{len(objs)}"
-            lines.append(f"    {var} = {parent}.{path[-1]}")
-            objs[path] = var
-        return objs[path]
-
-    keys: list[str] = []
-    args: list[str] = ["HDR"]
-    for i, leaf in enumerate(leaves):
-        acc = f"{obj(leaf.path[:-1])}.{leaf.path[-1]}"
-        if leaf.kind == _P:
-            args.append(acc)
-        elif leaf.kind == _S:
-            lines.append(f"    s{i} = {acc}.encode()")
-            keys.append(f"len(s{i})")
-            args += [f"len(s{i}) + 1", f"s{i}"]
-        elif leaf.kind == _QP:
-            lines.append(f"    q{i} = {acc}")
-            keys.append(f"len(q{i})")
-            args.append(f"len(q{i})")
-            args.append(_array_bytes(i))
-        elif leaf.kind == _AP:
-            lines.append(f"    q{i} = {acc}")
-            lines.append(f"    if len(q{i}) != {leaf.n}:")
-            lines.append(
-                f"        raise ValueError('{msgtype}.{leaf.name}: array of {leaf.n} expected, got %d' % len(q{i}))"
-            )
-            args.append(_array_bytes(i))
-        else:  # _QS
-            lines.append(f"    l{i} = [x.encode() for x in {acc}]")
-            keys.append(f"tuple(map(len, l{i}))")
-            args += [f"len(l{i})", f"*[y for x in l{i} for y in (len(x) + 1, x)]"]
-    body = ["def serialize(m):", *lines]
-    if keys:
-        body += [
-            f"    k = ({', '.join(keys)},)",
-            "    st = CACHE.get(k)",
-            "    if st is None:",
-            "        st = BUILD(k)",
-            f"    return st.pack({', '.join(args)})",
-        ]
-    else:
-        body.append(f"    return ST.pack({', '.join(args)})")
-    env: dict[str, Any] = {"HDR": _CDR_LE, "CACHE": build.cache, "BUILD": build, "asarray": np.asarray, "NDARRAY": np.ndarray}  # type: ignore[attr-defined]
-    for i, leaf in enumerate(leaves):
-        if leaf.kind in (_QP, _AP):
-            env[f"DT{i}"] = np.dtype(_PRIM[leaf.ros][2])
-    if not keys:
-        env["ST"] = build(())
-    exec("\n".join(body), env)  # noqa: S102 - generated from the typestore's field list
-    fn = env["serialize"]
-    fn.__doc__ = f"CDR (little endian) serializer of {msgtype}, generated."
-    fn.source = "\n".join(body)  # type: ignore[attr-defined]
-    return fn
-
-
-_SERIALIZERS: weakref.WeakKeyDictionary[Any, dict[str, Callable[[Any], bytes]]] = weakref.WeakKeyDictionary()
-
-
-def cdr_serializer(msgtype: str, store: Typestore | None = None) -> Callable[[Any], bytes]:
-    """A function ``msg -> bytes`` giving the CDR serialization of a ``msgtype`` message.
-
-    The bytes equal ``store.serialize_cdr(msg, msgtype)`` (little endian).
-    Flat types (primitives, strings, nested messages, sequences of primitives
-    or strings) get a generated serializer (about 1 us per message); others
-    fall back to rosbags' serializer. Cached per store and type.
-    """
-    store = store if store is not None else M.typestore()
-    per_store = _SERIALIZERS.setdefault(store, {})
-    fn = per_store.get(msgtype)
-    if fn is None:
-        if msgtype not in store.fielddefs:
-            raise BagWriteError(f"unknown message type {msgtype!r} (not in the typestore)")
-        leaves = _flatten(store, msgtype)
-        if leaves is None:
-            ser = store.serialize_cdr
-
-            def fn(msg: Any, _t: str = msgtype) -> bytes:
-                return bytes(ser(msg, _t, little_endian=True))
-
-        else:
-            fn = _compile_serializer(leaves, msgtype)
-        per_store[msgtype] = fn
-    return fn
-
-
-# =============================================================================
-# MCAP storage (rosbags StorageWriter protocol)
-# =============================================================================
-_MAGIC = b"\x89MCAP0\r\n"
-_CHUNK_SIZE = 1 << 20
-_MSG_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
-_MSG_OVERHEAD = _MSG_HEAD.size
-
-
-def _zstd_compress() -> Callable[[bytes], bytes]:
-    try:  # same chain as rosbags
-        from compression import zstd  # type: ignore[import-not-found]
-    except ImportError:
-        try:
-            from backports import zstd  # type: ignore[no-redef]
-        except ImportError:
-            import zstandard  # type: ignore[import-untyped]
-
-            return zstandard.ZstdCompressor().compress
-    return zstd.compress
-
-
-def _s(text: str) -> bytes:
-    b = text.encode()
-    return struct.pack("<I", len(b)) + b
-
-
-def _b(data: bytes) -> bytes:
-    return struct.pack("<I", len(data)) + data
-
-
-def _map(items: Iterable[tuple[str, str]]) -> bytes:
-    body = b"".join(_s(k) + _s(v) for k, v in items)
-    return _b(body)
-
-
-def _record(opcode: int, body: bytes) -> bytes:
-    return struct.pack("<BQ", opcode, len(body)) + body
-
-
-class _McapStorage:
-    """MCAP writer implementing rosbags' ``StorageWriter`` protocol.
-
-    Layout: header; schema and channel records in the data section; chunks
-    (1 MiB, optionally zstd) each followed by its message indexes; the rosbag2
-    metadata record; data end (CRC); summary (schemas, channels, chunk
-    indexes, metadata index, statistics); summary offsets; footer (CRC).
-    """
-
-    def __init__(self, path: Path, compression: Any = None, *, chunk_compression: str = "") -> None:
-        self.path = path / f"{path.name}.mcap"
-        self._file = self.path.open("xb")
-        self._crc = 0
-        self._pos = 0
-        self._compression = chunk_compression
-        self._compress = _zstd_compress() if chunk_compression == "zstd" else None
-        self._schemas: dict[str, int] = {}
-        self._schema_records: list[bytes] = []
-        self._channel_records: list[bytes] = []
-        self._chunk_indexes: list[bytes] = []
-        self._counts: dict[int, int] = {}
-        self._start = 2**64 - 1
-        self._end = 0
-        self._new_chunk()
-        self._out(_MAGIC + _record(0x01, _s("ros2") + _s("hubbeam_ros")))
-
-    # -- low level
-    def _out(self, data: bytes) -> None:
-        self._file.write(data)
-        self._crc = zlib.crc32(data, self._crc)
-        self._pos += len(data)
-
-    def _new_chunk(self) -> None:
-        self._parts: list[bytes] = []
-        self._size = 0
-        self._index: dict[int, array] = {}
-        self._cstart = 2**64 - 1
-        self._cend = 0
-
-    # -- protocol
-    def add_msgtype(self, connection: Connection) -> None:
-        fmt = "ros2idl" if connection.msgdef.format == MessageDefinitionFormat.IDL else "ros2msg"
-        sid = len(self._schemas) + 1
-        self._schemas[connection.msgtype] = sid
-        rec = _record(0x03, struct.pack("<H", sid) + _s(connection.msgtype) + _s(fmt) + _b(connection.msgdef.data.encode()))
-        self._schema_records.append(rec)
-        self._out(rec)
-
-    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
-        cid = connection.id
-        body = (
-            struct.pack("<HH", cid, self._schemas[connection.msgtype])
-            + _s(connection.topic)
-            + _s(connection.ext.serialization_format)  # type: ignore[union-attr]
-            + _map([("offered_qos_profiles", offered_qos_profiles)])
-        )
-        rec = _record(0x04, body)
-        self._channel_records.append(rec)
-        self._counts[cid] = 0
-        self._out(rec)
-
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        cid = connection.id
-        idx = self._index.get(cid)
-        if idx is None:
-            idx = self._index[cid] = array("Q")
-        idx.append(timestamp)
-        idx.append(self._size)
-        n = len(data)
-        self._parts.append(_MSG_HEAD.pack(0x05, 22 + n, cid, 0, timestamp, timestamp))
-        self._parts.append(data)
-        self._size += _MSG_OVERHEAD + n
-        self._counts[cid] += 1
-        if timestamp < self._cstart:
-            self._cstart = timestamp
-        if timestamp > self._cend:
-            self._cend = timestamp
-        if self._size > _CHUNK_SIZE:
-            self._flush_chunk()
-
-    def _flush_chunk(self) -> None:
-        if not self._size:
-            return
-        raw = b"".join(self._parts)
-        data = self._compress(raw) if self._compress else raw
-        chunk_start = self._pos
-        self._out(
-            _record(
-                0x06,
-                struct.pack("<QQQI", self._cstart, self._cend, len(raw), zlib.crc32(raw))
-                + _s(self._compression)
-                + struct.pack("<Q", len(data))
-                + data,
-            )
-        )
-        chunk_end = self._pos
-        offsets = []
-        for cid in sorted(self._index):
-            offsets.append(struct.pack("<HQ", cid, self._pos))
-            entries = self._index[cid]
-            if sys.byteorder != "little":  # pragma: no cover
-                entries.byteswap()
-            self._out(_record(0x07, struct.pack("<HI", cid, len(entries) * 8) + entries.tobytes()))
-        index_end = self._pos
-        self._chunk_indexes.append(
-            _record(
-                0x08,
-                struct.pack("<QQQQ", self._cstart, self._cend, chunk_start, chunk_end - chunk_start)
-                + _b(b"".join(offsets))
-                + struct.pack("<Q", index_end - chunk_end)
-                + _s(self._compression)
-                + struct.pack("<QQ", len(data), len(raw)),
-            )
-        )
-        self._start = min(self._start, self._cstart)
-        self._end = max(self._end, self._cend)
-        self._new_chunk()
-
-    def close(self, version: int, metadata: str) -> None:
-        self._flush_chunk()
-        meta_start = self._pos
-        self._out(_record(0x0C, _s("rosbag2") + _map([("serialized_metadata", metadata)])))
-        meta_len = self._pos - meta_start
-        self._out(_record(0x0F, struct.pack("<I", self._crc)))
-
-        summary_start = self._pos
-        self._crc = 0
-        groups: list[tuple[int, int, int]] = []
-
-        def group(opcode: int, records: Sequence[bytes]) -> None:
-            if records:
-                start = self._pos
-                for rec in records:
-                    self._out(rec)
-                groups.append((opcode, start, self._pos - start))
-
-        group(0x03, self._schema_records)
-        group(0x04, self._channel_records)
-        group(0x08, self._chunk_indexes)
-        group(0x0D, [_record(0x0D, struct.pack("<QQ", meta_start, meta_len) + _s("rosbag2"))])
-        count = sum(self._counts.values())
-        counts = b"".join(struct.pack("<HQ", c, n) for c, n in sorted(self._counts.items()))
-        stats = struct.pack(
-            "<QHIIIIQQ",
-            count,
-            len(self._schema_records),
-            len(self._channel_records),
-            0,
-            1,
-            len(self._chunk_indexes),
-            self._start if count else 0,
-            self._end if count else 0,
-        ) + _b(counts)
-        group(0x0B, [_record(0x0B, stats)])
-        offsets_start = self._pos
-        for opcode, start, length in groups:
-            self._out(_record(0x0E, struct.pack("<BQQ", opcode, start, length)))
-        footer = struct.pack("<BQQQ", 0x02, 20, summary_start, offsets_start)
-        self._out(footer)
-        self._file.write(struct.pack("<I", self._crc) + _MAGIC)
-        self._file.close()
-
-    def abort(self) -> None:
-        self._file.close()
-
-
 class _Rosbag2Writer(Writer):
-    """rosbags' Writer with :class:`_McapStorage` for MCAP."""
+    """rosbags' Writer with :class:`~hubbeam_ros.runtime.mcap.McapStorage` for MCAP."""
 
     def __init__(self, path: Path, *, storage_plugin: StoragePlugin, chunk_compression: str) -> None:
         super().__init__(path, version=9, storage_plugin=storage_plugin)
         self.STORAGE_PLUGINS = {  # type: ignore[misc]
             **Writer.STORAGE_PLUGINS,
-            StoragePlugin.MCAP: functools.partial(_McapStorage, chunk_compression=chunk_compression),
+            StoragePlugin.MCAP: functools.partial(McapStorage, chunk_compression=chunk_compression),
         }
 
 
-# =============================================================================
-# BagWriter
-# =============================================================================
 _BAG_ARTEFACTS = (".mcap", ".db3", ".db3-shm", ".db3-wal", ".db3-journal", ".zstd", ".tmp")
 
 
@@ -832,260 +377,6 @@ class BagWriter:
 # =============================================================================
 # Reading
 # =============================================================================
-_MAX_LAYOUTS = 64  # distinct layouts tried per message length before the slow path
-
-
-def _columns_fast(
-    leaves: list[_Leaf], raws: Sequence[bytes]
-) -> tuple[dict[str, list[tuple[np.ndarray, Any]]], np.ndarray]:
-    """Decode flat messages column-wise, vectorized per layout.
-
-    Messages are grouped by length; within a group, each layout (the values
-    of every string length and sequence count, found by scanning one message)
-    is checked against all rows at once, and the rows that match are decoded
-    by slicing. Returns ({leaf name: [(rows, values), ...]}, mask of the rows
-    left for the slow path).
-    """
-    n = len(raws)
-    lengths = np.fromiter(map(len, raws), dtype=np.int64, count=n)
-    slow = np.zeros(n, dtype=bool)
-    parts: dict[str, list[tuple[np.ndarray, Any]]] = {}
-    for length in np.unique(lengths):
-        rows = np.flatnonzero(lengths == length)
-        A = np.frombuffer(b"".join([raws[i] for i in rows]), dtype=np.uint8).reshape(len(rows), int(length))
-        todo = np.arange(len(rows))
-        for _ in range(_MAX_LAYOUTS):
-            if not len(todo):
-                break
-            layout = _scan(leaves, raws[rows[todo[0]]])
-            if layout is None:
-                slow[rows[todo[0]]] = True
-                todo = todo[1:]
-                continue
-            offsets, checks = layout
-            cols = np.concatenate([np.arange(0, 2), *[np.arange(4 + c, 8 + c) for c in checks]])
-            sub = A[todo]
-            ok = (sub[:, cols] == sub[0, cols]).all(axis=1)
-            good = todo[ok]
-            block = sub[ok] if not ok.all() else sub
-            for leaf, off in zip(leaves, offsets):
-                parts.setdefault(leaf.name, []).append((rows[good], _extract(leaf, block, off)))
-            todo = todo[~ok]
-        slow[rows[todo]] = True
-    return parts, slow
-
-
-def _scan(leaves: list[_Leaf], raw: bytes) -> tuple[list[Any], list[int]] | None:
-    """Offsets (in the body, after the 4-byte encapsulation) of each leaf of one message."""
-    if raw[:2] != b"\x00\x01":  # only CDR little endian here
-        return None
-    body = memoryview(raw)[4:]
-    end = len(body)
-    pos = 0
-    offsets: list[Any] = []
-    checks: list[int] = []
-    u32 = struct.Struct("<I").unpack_from
-    try:
-        for leaf in leaves:
-            if leaf.kind == _P:
-                size = _PRIM[leaf.ros][1]
-                pos += -pos % size
-                offsets.append(pos)
-                pos += size
-            elif leaf.kind == _S:
-                pos += -pos % 4
-                (ln,) = u32(body, pos)
-                checks.append(pos)
-                offsets.append((pos + 4, ln))
-                pos += 4 + ln
-            elif leaf.kind in (_QP, _AP):
-                size = _PRIM[leaf.ros][1]
-                if leaf.kind == _QP:
-                    pos += -pos % 4
-                    (count,) = u32(body, pos)
-                    checks.append(pos)
-                    pos += 4
-                else:
-                    count = leaf.n
-                if count:
-                    pos += -pos % size
-                offsets.append((pos, count))
-                pos += count * size
-            else:
-                pos += -pos % 4
-                (count,) = u32(body, pos)
-                checks.append(pos)
-                pos += 4
-                strs = []
-                for _ in range(count):
-                    pos += -pos % 4
-                    (ln,) = u32(body, pos)
-                    checks.append(pos)
-                    strs.append((pos + 4, ln))
-                    pos += 4 + ln
-                offsets.append(strs)
-            if pos > end:
-                return None
-    except struct.error:
-        return None
-    if end - pos > 3:  # at most the 4-byte alignment padding some RMWs append
-        return None
-    return offsets, checks
-
-
-def _strings(A: np.ndarray, start: int, ln: int) -> np.ndarray:
-    """Column of strings at body offset ``start`` of length ``ln`` (incl. NUL)."""
-    s = 4 + start
-    block = A[:, s : s + max(ln - 1, 0)]
-    out = np.empty(len(A), dtype=object)
-    if len(A) and (block == block[0]).all():
-        out[:] = bytes(block[0]).decode()
-    else:
-        out[:] = [bytes(r).decode() for r in block]
-    return out
-
-
-def _extract(leaf: _Leaf, A: np.ndarray, off: Any) -> Any:
-    if leaf.kind == _P:
-        _, size, dt = _PRIM[leaf.ros]
-        return np.ascontiguousarray(A[:, 4 + off : 4 + off + size]).view(dt).reshape(len(A))
-    if leaf.kind == _S:
-        return _strings(A, *off)
-    if leaf.kind in (_QP, _AP):
-        start, count = off
-        _, size, dt = _PRIM[leaf.ros]
-        s = 4 + start
-        return np.ascontiguousarray(A[:, s : s + count * size]).view(dt).reshape(len(A), count)
-    cols = [_strings(A, start, ln) for start, ln in off]
-    return _objects(list(zip(*cols)) if cols else [()] * len(A))
-
-
-def _objects(values: Sequence[Any]) -> np.ndarray:
-    """A 1-D object array holding ``values`` as they are (tuples stay tuples)."""
-    out = np.empty(len(values), dtype=object)
-    for i, v in enumerate(values):
-        out[i] = v
-    return out
-
-
-def _getattr_path(msg: Any, path: tuple[str, ...]) -> Any:
-    for p in path:
-        msg = getattr(msg, p)
-    return msg
-
-
-def _assemble(leaf: _Leaf, n: int, chunks: list[tuple[np.ndarray, Any]]) -> np.ndarray:
-    """One column of n rows from (rows, values) chunks."""
-    if leaf.kind == _P:
-        out = np.empty(n, dtype=_PRIM[leaf.ros][2])
-        for rows, vals in chunks:
-            out[rows] = vals
-        return out
-    if leaf.kind in (_QP, _AP):
-        widths = {np.shape(v)[1] for _, v in chunks}
-        if len(widths) == 1:
-            out = np.empty((n, widths.pop()), dtype=_PRIM[leaf.ros][2])
-            for rows, vals in chunks:
-                out[rows] = vals
-            return out
-        obj = np.empty(n, dtype=object)
-        for rows, vals in chunks:
-            for r, v in zip(rows, vals):
-                obj[r] = np.asarray(v)
-        return obj
-    out = np.empty(n, dtype=object)
-    for rows, vals in chunks:
-        out[rows] = vals
-    return out
-
-
-def _zstd_decompress() -> Callable[[bytes], bytes]:
-    try:
-        from compression import zstd  # type: ignore[import-not-found]
-    except ImportError:
-        try:
-            from backports import zstd  # type: ignore[no-redef]
-        except ImportError:
-            import zstandard  # type: ignore[import-untyped]
-
-            return zstandard.ZstdDecompressor().decompress
-    return zstd.decompress
-
-
-def _lz4_decompress() -> Callable[[bytes], bytes] | None:
-    try:  # lz4 comes with rosbags, which uses it for MCAP chunks
-        from rosbags.rosbag2.storage_mcap import lz4_decompress  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    return lz4_decompress  # type: ignore[no-any-return]
-
-
-_DECOMPRESSORS: dict[str, Callable[[], Callable[[bytes], bytes] | None]] = {
-    "zstd": _zstd_decompress,
-    "lz4": _lz4_decompress,
-}
-
-
-def _mcap_scan(files: Sequence[Path], topics: set[str]) -> dict[str, tuple[list[int], list[bytes]]] | None:
-    """Messages of ``topics`` from MCAP files, in file order: {topic: (log times, payloads)}.
-
-    A linear scan of the data section (chunks decompressed in turn), several
-    times faster than a time-merged read; None if a file is not plain MCAP
-    (the caller then reads through rosbags).
-    """
-    out: dict[str, tuple[list[int], list[bytes]]] = {t: ([], []) for t in topics}
-    u64 = struct.Struct("<Q").unpack_from
-    msg_head = struct.Struct("<HIQ").unpack_from
-    for path in files:
-        data = path.read_bytes()
-        if data[:8] != _MAGIC:
-            return None
-        wanted: dict[int, tuple[list[int], list[bytes]]] = {}
-        stack = [(memoryview(data), 8, len(data))]
-        try:
-            while stack:
-                buf, pos, end = stack.pop()
-                while pos + 9 <= end:
-                    op = buf[pos]
-                    (ln,) = u64(buf, pos + 1)
-                    body = pos + 9
-                    pos = body + ln
-                    if op == 0x05:
-                        cid, _, log = msg_head(buf, body)
-                        tgt = wanted.get(cid)
-                        if tgt is not None:
-                            tgt[0].append(log)
-                            tgt[1].append(bytes(buf[body + 22 : pos]))
-                    elif op == 0x06:
-                        size, crc = struct.unpack_from("<QI", buf, body + 16)
-                        (clen,) = struct.unpack_from("<I", buf, body + 28)
-                        comp = bytes(buf[body + 32 : body + 32 + clen]).decode()
-                        (rlen,) = u64(buf, body + 32 + clen)
-                        rstart = body + 40 + clen
-                        records = bytes(buf[rstart : rstart + rlen])
-                        if comp:
-                            decompress = _DECOMPRESSORS[comp]() if comp in _DECOMPRESSORS else None
-                            if decompress is None:
-                                return None
-                            records = decompress(records)
-                        if len(records) != size or (crc and zlib.crc32(records) != crc):
-                            raise NotABagError(f"{path}: corrupt MCAP chunk at offset {body - 9}")
-                        # finish this buffer after the chunk
-                        stack.append((buf, pos, end))
-                        buf, pos, end = memoryview(records), 0, len(records)
-                    elif op == 0x04:
-                        cid, _sid = struct.unpack_from("<HH", buf, body)
-                        (tlen,) = struct.unpack_from("<I", buf, body + 4)
-                        topic = bytes(buf[body + 8 : body + 8 + tlen]).decode()
-                        if topic in out:
-                            wanted[cid] = out[topic]
-                    elif op == 0x0F:  # data end: the summary follows
-                        break
-        except (struct.error, IndexError, UnicodeDecodeError) as exc:
-            raise NotABagError(f"{path}: truncated or corrupt MCAP ({exc})") from None
-    return out
-
-
 def _mcap_files(bagdir: Path) -> list[Path] | None:
     """The bag's MCAP files in order, if it is a plain (not file/message-compressed) MCAP bag."""
     import yaml
@@ -1393,7 +684,7 @@ def _read(
     per_topic: dict[str, tuple[list[int], list[bytes]]] | None = None
     files = _mcap_files(bagdir) if wanted else None
     if files:
-        per_topic = _mcap_scan(files, set(wanted))
+        per_topic = mcap_scan(files, set(wanted))
     if per_topic is None:
         per_topic = {t: ([], []) for t in wanted}
         if conns:
@@ -1446,39 +737,16 @@ def _storage_id(bagdir: Path) -> str:
     return "unknown"
 
 
+def _has_header(store: Typestore, msgtype: str) -> bool:
+    fields = store.get_msgdef(msgtype).fields
+    return bool(fields) and fields[0][1][0] == Nodetype.NAME and fields[0][1][1] == M.HEADER
+
+
 def _topic_data(
     topic: str, msgtype: str, record_ns: np.ndarray, raws: list[bytes], store: Typestore, start_ns: int
 ) -> TopicData:
-    n = len(raws)
-    leaves = _flatten(store, msgtype)
-    columns: dict[str, np.ndarray] = {}
-    if leaves is not None and n:
-        parts, mask = _columns_fast(leaves, raws)
-        slow_rows = np.flatnonzero(mask)
-        if len(slow_rows):
-            msgs = _deserialize(store, raws, msgtype, topic, slow_rows)
-            for leaf in leaves:
-                vals = [_getattr_path(m, leaf.path) for m in msgs]
-                if leaf.kind == _S:
-                    arr: Any = np.empty(len(vals), dtype=object)
-                    arr[:] = vals
-                elif leaf.kind == _QS:
-                    arr = _objects([tuple(v) for v in vals])
-                elif leaf.kind == _P:
-                    arr = np.asarray(vals, dtype=_PRIM[leaf.ros][2])
-                else:
-                    widths = {len(v) for v in vals}
-                    if len(widths) == 1:
-                        arr = np.asarray(vals, dtype=_PRIM[leaf.ros][2]).reshape(len(vals), widths.pop())
-                    else:
-                        arr = _objects([np.asarray(v) for v in vals])
-                parts.setdefault(leaf.name, []).append((slow_rows, arr))
-        for leaf in leaves:
-            columns[leaf.name] = _assemble(leaf, n, parts[leaf.name])
-    elif leaves is not None:
-        for leaf in leaves:
-            columns[leaf.name] = _assemble(leaf, 0, [])
-
+    slow_path = functools.partial(_deserialize, store, raws, msgtype, topic)
+    columns = decode_columns(store, msgtype, raws, slow_path) or {}
     if _has_header(store, msgtype):
         if columns:
             sec = columns["header.stamp.sec"].astype(np.int64)
