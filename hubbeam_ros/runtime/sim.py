@@ -151,6 +151,10 @@ def run_sim(
 
 
 def print_progress(t: float, duration: float) -> None:
-    """A one-line progress report on stderr."""
-    print(f"\rhubbeam sim: {t:6.1f} / {duration:.1f} s simulated", end="" if t < duration else "\n",
-          file=sys.stderr, flush=True)
+    """Progress on stderr: a self-updating line on a terminal, a line every 10 s otherwise."""
+    tty = sys.stderr.isatty()
+    if tty:
+        print(f"\rhubbeam sim: {t:6.1f} / {duration:.1f} s simulated", end="" if t < duration - 1e-9 else "\n",
+              file=sys.stderr, flush=True)
+    elif round(t) % 10 == 0 or t >= duration - 1e-9:
+        print(f"hubbeam sim: {t:6.1f} / {duration:.1f} s simulated", file=sys.stderr, flush=True)
