@@ -1,0 +1,57 @@
+# Fine pointing stage (hubbeam_ros/control/fine.py): PSD-only. Probe at hand-over,
+# micro-step slips, stuck-hub LQG hold on the presliding-spring model; a slow
+# free-hub LQG for a rig that does not stick. Declared (types, ranges, units)
+# in hubbeam_ros.control.fine.PARAMS.
+/**/fine_controller:
+  ros__parameters:
+    design_model: spring          # spring | nominal (free hub, nominal friction: for comparison)
+    design_modes: 2               # cantilever modes per beam in the design models
+    target_x: 0.0                 # m, spot target on the PSD
+    dac_noise_shaping: true       # first-order error feedback onto DAC levels
+    # probe (right after hand-over)
+    handover_ramp: 0.02           # s, from the applied command to the new controller's (probe: to 0)
+    probe_quiet: 0.1              # s, zero command before the probe step
+    probe_voltage: 0.05           # V, probe step (Coulomb level is 0.25 V)
+    probe_free_threshold: 6.0e-3  # m, spot excursion from the probe's start that marks a free hub (the encoder usually tells first)
+    stiffness_limits: [0.25, 4.0] # identified k_p clipped to these times the datasheet range
+    # rest measurement
+    rest_settle: 0.15             # s
+    rest_window_periods: 0.7      # stuck-beam 1 Hz periods per rest window (least squares with the two modes)
+    rest_min_valid: 0.5           # fraction of valid PSD samples in a window
+    # micro-steps
+    pulse_width: 0.002            # s
+    pulse_voltage_range: [0.5, 8.0]   # V
+    table_presliding_fraction: 0.01   # slip table model: nearly rigid stick
+    slip_adapt_gain: 0.7
+    slip_correction_limits: [0.3, 3.0]
+    ring_tolerance: 5.0e-6        # m
+    ring_hold_tolerance: 3.0e-5   # m
+    pulse_slip_max: 1.5e-4        # rad
+    land_tolerance: 2.0e-5        # m
+    land_fraction: 0.5            # of the hold range G0 * clamp
+    edge_margin: 1.0e-3           # m
+    max_pairs: 12
+    # hold LQG (stuck hub on its presliding spring)
+    hold_clamp_fraction: 0.8      # of coulomb / motor gain
+    hold_spot_tol: 1.0e-5         # m
+    hold_volt_tol: 0.02           # V
+    hold_integral_hz: 0.1         # Hz
+    hold_rolloff_hz: 2.0          # Hz
+    hold_rolloff_order: 2
+    hold_input_noise: 0.001       # V per sample
+    hold_offset_noise: 1.0e-7     # m per sample
+    hold_runoff: 2.0e-4           # m
+    hold_clamp_time: 1.0          # s
+    # free-hub LQG (nominal model, friction slope coulomb / tanh_velocity)
+    free_spot_tol: 1.0e-4         # m
+    free_volt_tol: 0.03           # V
+    free_integral_hz: 0.35        # Hz
+    free_rolloff_hz: 2.0          # Hz
+    free_rolloff_order: 2
+    free_input_noise: 3.0e-4      # V per sample
+    free_volt_limit: 2.0          # V
+    # fall-back
+    slip_counts: 2                # encoder counts
+    runaway_counts: 30            # encoder counts
+    lost_time: 0.05               # s
+    recover_time: 0.5             # s
