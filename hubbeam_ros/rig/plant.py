@@ -21,8 +21,8 @@ its zero-order-hold transition matrices. Friction is handled by law:
   (stuck: hub on the presliding spring about its anchor; sliding: Coulomb
   plus viscous), and the stick (velocity zero crossing) and break-away
   (spring torque reaching the break-away level) events are located inside
-  the step by regula falsi on the exact phase flow, then the step continues
-  in the new phase;
+  the step by a binary search on the exact phase flow (dyadic sub-steps of
+  the step, to h / 2^26), then the step continues in the new phase;
 * ``lugre`` and ``maxwell``: sub-steps (default 0.2 ms) with the friction
   state advanced exactly for the held velocity.
 
@@ -46,6 +46,9 @@ from .params import Rig
 from .sensors import spot_exact, spot_first_order
 
 __all__ = ["HubBeamPlant", "EFFECT_KEYS", "simulate"]
+
+#: Event times are located to h / 2^_EVENT_BITS inside a step (1.5e-11 s at 1 kHz).
+_EVENT_BITS = 26
 
 #: Actuator/sensor effects a plant can carry (hidden in the stand-in).
 EFFECT_KEYS = ("motor_gain", "deadzone", "input_delay", "strain_gain", "psd_tilt")
@@ -256,12 +259,6 @@ class HubBeamPlant:
             return f.breakaway - f.k_p * abs(x[0] - self.anchor)
         return self.slide_dir * x[self.nd]
 
-    def _flow(self, key, lin, x, v, tau, h):
-        Phi, Gam = self._mats(key, lin, h) if h > 0 else (None, None)
-        if Phi is None:
-            return x
-        return Phi @ x + Gam[:, 0] * v + Gam[:, 1] * tau
-
     def _advance_hybrid(self, v: float, h: float) -> None:
         # fast path: no event in this step
         f: SpringStiction = self.friction
@@ -278,57 +275,71 @@ class HubBeamPlant:
             if self.slide_dir * x1[nd] > 0.0:
                 self.x = x1
                 return
-        remaining = h
+        # an event inside the step: locate it on a dyadic grid of the step (h / 2^K), by
+        # stepping greedily with the largest dyadic sub-steps that do not cross the event
+        # surface (a binary search, K transition products per event, no matrix exponential)
+        K = _EVENT_BITS
+        total = 1 << K
+        pos = 0
         for _ in range(8):  # at most a few events per step
             key, lin, tau = self._phase()
-            x0 = self.x
-            if remaining != h:
-                x1 = self._flow(key, lin, x0, v, tau, remaining)
-            g1 = self._event_value(x1)
-            if g1 > 0.0:
-                self.x = x1
+            tab = self._dyadic(key, lin, h)
+            u = (v, tau)
+            x = self.x
+            for k in range(K + 1):
+                size = 1 << (K - k)
+                if pos + size > total:
+                    continue
+                Phi, Gam = tab[k]
+                xt = Phi @ x + Gam @ u
+                if self._event_value(xt) > 0.0:
+                    x, pos = xt, pos + size
+            if pos >= total:
+                self.x = x
                 return
-            # locate the event: regula falsi (Illinois) on t in (0, remaining]
-            g0 = self._event_value(x0)
-            ta, ga, tb, gb = 0.0, g0, remaining, g1
-            xe = x1
-            te = remaining
-            if ga > 0.0:
-                side = 0
-                for _ in range(30):
-                    te = tb - gb * (tb - ta) / (gb - ga)
-                    # exact flow for a fractional time: not cached (events are rare)
-                    Phi, Gam = zoh(lin.A, lin.B, te)
-                    xe = Phi @ x0 + Gam[:, 0] * v + Gam[:, 1] * tau
-                    ge = self._event_value(xe)
-                    if abs(ge) < 1e-12 * (1.0 + abs(ga)) or (tb - ta) < 1e-10:
-                        break
-                    if ge > 0:
-                        ta, ga = te, ge
-                        if side == 1:
-                            gb *= 0.5
-                        side = 1
-                    else:
-                        tb, gb = te, ge
-                        if side == -1:
-                            ga *= 0.5
-                        side = -1
-            else:
-                te, xe = 0.0, x0
-            self.x = xe
+            # the event lies within the next tick: take it, then switch phase
+            Phi, Gam = tab[K]
+            x = Phi @ x + Gam @ u
+            pos += 1
+            self.x = x
             if self.event_log is not None:
-                t_ev = self.t + (h - remaining) + te
+                t_ev = self.t + h * pos / total
                 if self.stuck:
-                    self.event_log.append((t_ev, "break", f.k_p * (xe[0] - self.anchor)))
+                    self.event_log.append((t_ev, "break", f.k_p * (x[0] - self.anchor)))
                 else:
-                    self.event_log.append((t_ev, "stick", float(xe[nd])))
+                    self.event_log.append((t_ev, "stick", float(x[nd])))
             self._switch()
-            remaining -= te
-            if remaining <= 1e-12:
+            if pos >= total:
                 return
         # pathological chattering within one step: finish in the current phase
         key, lin, tau = self._phase()
-        self.x = self._flow(key, lin, self.x, v, tau, remaining)
+        tab = self._dyadic(key, lin, h)
+        rest = total - pos
+        for k in range(K + 1):
+            if rest & (1 << (K - k)):
+                Phi, Gam = tab[k]
+                self.x = Phi @ self.x + Gam @ (v, tau)
+
+    def _dyadic(self, key: str, lin, h: float) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Transition matrices of a phase for sub-steps h / 2^k, k = 0..K (squared up from the finest)."""
+        ck = (key + ":dyadic", round(h, 12))
+        tab = self._cache.get(ck)
+        if tab is None:
+            n, m = lin.B.shape
+            blk = np.zeros((n + m, n + m))
+            blk[:n, :n] = lin.A
+            blk[:n, n:] = lin.B
+            import scipy.linalg as sla
+
+            E = sla.expm(blk * (h / (1 << _EVENT_BITS)))
+            mats = [E]
+            for _ in range(_EVENT_BITS):
+                E = E @ E
+                mats.append(E)
+            mats.reverse()  # mats[k] is the flow over h / 2^k
+            tab = [(M[:n, :n].copy(), M[:n, n:].copy()) for M in mats]
+            self._cache[ck] = tab
+        return tab
 
     def _switch(self) -> None:
         f: SpringStiction = self.friction
