@@ -11,11 +11,12 @@
     # probe (right after hand-over)
     handover_ramp: 0.02           # s, from the applied command to the new controller's (probe: to 0)
     probe_quiet: 0.1              # s, zero command before the probe step
-    probe_voltage: 0.05           # V, probe step (Coulomb level is 0.25 V)
+    probe_periods: 0.6            # probe step length, stuck-beam 1 Hz periods
+    probe_voltage: 0.05           # V, probe step (a fifth of the Coulomb level)
     probe_free_threshold: 6.0e-3  # m, spot excursion from the probe's start that marks a free hub (the encoder usually tells first)
     stiffness_limits: [0.25, 4.0] # identified k_p clipped to these times the datasheet range
     # rest measurement
-    rest_settle: 0.15             # s
+    rest_settle: 0.1              # s
     rest_window_periods: 0.7      # stuck-beam 1 Hz periods per rest window (least squares with the two modes)
     rest_min_valid: 0.5           # fraction of valid PSD samples in a window
     # micro-steps
@@ -27,7 +28,7 @@
     ring_tolerance: 5.0e-6        # m
     ring_hold_tolerance: 3.0e-5   # m
     pulse_slip_max: 1.5e-4        # rad
-    land_tolerance: 2.0e-5        # m
+    land_tolerance: 3.0e-5        # m
     land_fraction: 0.5            # of the hold range G0 * clamp
     edge_margin: 1.0e-3           # m
     max_pairs: 12
@@ -40,6 +41,7 @@
     hold_rolloff_order: 2
     hold_input_noise: 0.001       # V per sample
     hold_offset_noise: 1.0e-7     # m per sample
+    hold_beam_noise: 3.0e-6       # m/s of spot rate per sample (beam disturbance: slips, bumps)
     hold_runoff: 2.0e-4           # m
     hold_clamp_time: 1.0          # s
     # free-hub LQG (nominal model, friction slope coulomb / tanh_velocity)

@@ -14,32 +14,44 @@ Modes (:attr:`FineController.mode`)
 -----------------------------------
 ``probe``
     Right after hand-over (bumpless: the command ramps from the applied one to
-    zero). A quiet interval, then a probe step of ``probe_voltage`` (well below
-    the sliding friction level) towards the target, held for exactly one
-    period of the stuck beam's 1 Hz mode, then released (so the release
-    cancels the ringing the step started). A free hub moves millimetres
-    within a tenth of a second (-> ``free``); a stuck hub barely moves, and
-    the mean spot with the probe on and off (least squares over the window,
-    with the two stuck-beam modes as regressors, which is the "mean over
-    exactly one ringing period" made exact for a window of any length) gives
-    the hub's rest position and the stuck gain ``G0``, hence the presliding
-    stiffness ``k_p``: the hold LQG is then designed for that stiffness.
+    zero over ``handover_ramp``). A quiet interval, then a probe step of
+    ``probe_voltage`` (a fifth of the sliding friction level) towards the
+    target, held for ``probe_periods`` of the stuck beam's 1 Hz period, then
+    released (a whole period would cancel the step's ringing at release; a
+    shorter step saves time, and the first pair cancels the ringing it
+    leaves). A free hub
+    moves encoder counts within a tenth of a second (-> ``free``); a stuck hub
+    moves a fraction of a count, and the rest spot with the probe on and off
+    gives the hub's rest position and the stuck gain ``G0``, hence the
+    presliding stiffness ``k_p``: the hold LQG is then designed for it.
+    *Rest positions* are least-squares fits over a window of PSD samples of a
+    constant plus the stuck beam's 1.0 and 6.8 Hz modes (known frequency and
+    damping): over one full period that is the mean over one ringing period
+    of CONTROL-NOTES; the fit also gives the ringing's phasors, and allows a
+    shorter window (``rest_window_periods``).
 ``step``
-    Controlled micro-slips. A pulse of ``pulse_width`` (a few ms, a few
-    volts) slips the hub by 1 to a few hundred urad, nearly independently of
-    the friction parameters (the slip is set by the impulse and the sliding
-    Coulomb level). Pulses are fired in pairs half a ringing period apart, so
-    the second cancels the beam ringing of the first; the pair's two sizes
-    and its firing phase are chosen so that the pair also cancels the ringing
-    left over from before (two slips, two conditions: total slip and final
-    ringing phasor). Sizes come from a slip-per-pulse table, computed from
-    the model (hub sliding with the rig's Coulomb and viscous friction from
-    a nearly rigid stick) and corrected online by every measured slip.
-    After each pair the rest position is measured again.
+    Controlled micro-slips. A pulse of ``pulse_width`` (2 ms, 0.5 to 8 V)
+    slips the hub by 1 to a few hundred urad, nearly independently of the
+    friction at rest: the slip is set by the impulse and the sliding Coulomb
+    level, ``~ (K_t/R a w)^2 / (2 J coulomb)``. Sizes come from a
+    slip-per-pulse table computed from the model (:func:`slip_table`) and
+    corrected online by every measured slip. Pulses come in a *pair* half a
+    1 Hz period apart, so that the second cancels the ringing of the first;
+    for a large slip each pulse of the pair is itself split in two, half a
+    6.8 Hz period apart (the two shapers convolved), cancelling that mode as
+    well. The pair's two sizes and its firing phase are chosen so that it
+    also cancels the 1 Hz ringing measured in the last rest window (two
+    slips, two conditions: total slip, zero ringing phasor). Slips are kept
+    small enough that their ringing keeps the spot on the PSD. After each
+    pair the rest position is measured again, until it is within
+    ``land_tolerance`` (at most ``land_fraction`` of the hold range).
 ``hold``
     The stuck-hub LQG on the presliding-spring model at the identified
-    stiffness, with integral action on the PSD reading and an output-offset
-    state (the rest position) in its Kalman filter. Its command is clamped
+    stiffness, with integral action on the PSD reading, a command roll-off,
+    and in its Kalman filter an output-offset state (the rest position) and a
+    disturbance on the 1 Hz beam mode (slips and bumps ring the beam without
+    passing through the motor), so that the regulator damps the ringing;
+    it starts from the last rest fit's state. Its command is clamped
     below the sliding friction level (``hold_clamp_fraction`` of the
     Coulomb torque), so holding never breaks the hub loose. If it sits on
     its clamp with the spot off target, the command is unloaded in two
@@ -118,6 +130,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("handover_ramp", "float", "Ramp from the applied command at hand-over (or at a change of controller) to the new controller's command (to zero for the probe)", 0.001, 1.0, unit="s"),
     ParamSpec("probe_quiet", "float", "Quiet interval (zero command) before the probe step", 0.0, 2.0, unit="s"),
     ParamSpec("probe_voltage", "float", "Probe step size (well below the sliding friction level)", 0.01, 1.0, unit="V"),
+    ParamSpec("probe_periods", "float", "Probe step duration in stuck-beam 1 Hz periods (a whole number cancels the step's ringing at its release)", 0.3, 3.0),
     ParamSpec("probe_free_threshold", "float", "Spot excursion from the probe's start that marks a free hub (a back-up: the encoder usually tells first)", 1e-4, 2e-2, unit="m"),
     ParamSpec("stiffness_limits", "float_array", "Identified stiffness clipped to [lo, hi] times the datasheet range", 0.01, 100.0),
     # rest measurement
@@ -145,6 +158,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("hold_rolloff_hz", "float", "Hold command roll-off corner", 0.1, 100.0, unit="Hz"),
     ParamSpec("hold_rolloff_order", "int", "Hold command roll-off order (first-order sections)", 0, 3),
     ParamSpec("hold_input_noise", "float", "Hold Kalman filter: input (voltage) process noise RMS per sample", 1e-6, 1.0, unit="V"),
+    ParamSpec("hold_beam_noise", "float", "Hold Kalman filter: beam modal-velocity disturbance per sample, in spot rate (slips and bumps ring the beams)", 0.0, 1.0, unit="m/s"),
     ParamSpec("hold_offset_noise", "float", "Hold Kalman filter: rest-offset random walk per sample", 1e-12, 1e-4, unit="m"),
     ParamSpec("hold_runoff", "float", "Hold: filtered spot error that means the hub slipped", 1e-5, 5e-3, unit="m"),
     ParamSpec("hold_clamp_time", "float", "Hold: time on the clamp, spot off target, before re-stepping", 0.05, 30.0, unit="s"),
@@ -303,6 +317,7 @@ def design_lqg(
     input_noise: float,
     psd_noise: float,
     offset_noise: float | None,
+    beam_noise: float = 0.0,
 ) -> LqgDesign:
     """LQR + Kalman filter for the reduced voltage-to-spot model ``(A, B, C)``.
 
@@ -311,7 +326,12 @@ def design_lqg(
     as the spot times ``(2 pi integral_hz)^2``. The Kalman filter assumes a
     white voltage disturbance of ``input_noise`` RMS per sample, the PSD's
     noise ``psd_noise`` and, if ``offset_noise`` is given, an output offset
-    random walk of that step RMS.
+    random walk of that step RMS, and, if ``beam_noise`` > 0, a white
+    disturbance of the first beam mode's modal velocity of that RMS per
+    sample in spot units (m/s of spot rate): what a hub micro-slip or a bump
+    does, ringing the beam without passing through the motor. (Only the
+    first mode: the second decays by itself in about 1.5 s, and a filter fast
+    on it would feed back the unmodelled 20 and 39 Hz modes.)
     """
     n = A.shape[0]
     Af, Bf, Cf = _rolloff(rolloff_hz, rolloff_order, dt)
@@ -323,25 +343,38 @@ def design_lqg(
     N = n + nf
     Aa = np.block([[Ap, np.zeros((N, 1))], [dt * Cp, np.ones((1, 1))]])
     Ba = np.vstack([Bp, np.zeros((1, 1))])
-    # scale the spot to units of spot_tol and the integral accordingly (well-conditioned Riccati)
-    Sx = np.eye(N + 1)
+    # Bryson weights: the spot in units of spot_tol, its integral as the spot times (2 pi integral_hz)^2
     Cs = Cp / spot_tol
     Q = np.zeros((N + 1, N + 1))
     Q[:N, :N] = Cs.T @ Cs
     Q[N, N] = (2.0 * math.pi * integral_hz) ** 2 / spot_tol**2
-    Q = 0.5 * (Q + Q.T) + 1e-12 * np.diag(np.r_[np.zeros(N), 1.0]) * Q[N, N]
+    Q = 0.5 * (Q + Q.T)  # exactly symmetric for the Riccati solver
     R = np.array([[1.0 / volt_tol**2]])
-    K, _, E = control.dlqr(Aa, Ba, Q, R)
-    K = np.asarray(K) @ Sx
+    try:
+        K, _, E = control.dlqr(Aa, Ba, Q, R)
+    except (ValueError, np.linalg.LinAlgError) as e:
+        raise FineControllerError(f"{name}: the regulator's Riccati equation failed: {e}") from e
+    K = np.asarray(K)
     # Kalman filter on [x; d]
+    npos = n // 2
+    Gb = np.zeros((n, 0))
+    if beam_noise > 0:
+        cols = []
+        for j in range(1, min(npos, 2)):  # the first beam mode's modal velocity, in spot units
+            g = np.zeros(n)
+            g[npos + j] = 1.0 / abs(C[0, j]) if abs(C[0, j]) > 0 else 0.0
+            cols.append(g)
+        Gb = np.column_stack(cols) if cols else Gb
+    nb = Gb.shape[1]
     if offset_noise is not None:
         Ae = sla.block_diag(A, np.ones((1, 1)))
         Ce = np.hstack([C, np.ones((1, 1))])
-        G = sla.block_diag(B, np.ones((1, 1)))
-        W = np.diag([input_noise**2, offset_noise**2])
+        G = sla.block_diag(np.hstack([B, Gb]), np.ones((1, 1)))
+        W = np.diag([input_noise**2] + [beam_noise**2] * nb + [offset_noise**2])
         Be = np.vstack([B, np.zeros((1, 1))])
     else:
-        Ae, Ce, G, W, Be = A.copy(), C.copy(), B.copy(), np.array([[input_noise**2]]), B.copy()
+        Ae, Ce, G, Be = A.copy(), C.copy(), np.hstack([B, Gb]), B.copy()
+        W = np.diag([input_noise**2] + [beam_noise**2] * nb)
     # Riccati equation in scaled units: output in PSD-noise units, each state
     # scaled to what moves the output by one noise RMS (velocities: at 10 rad/s)
     ne = Ae.shape[0]
@@ -399,6 +432,7 @@ def design_hold(rig: Rig, p: Mapping[str, Any], k_spring: float | None = None, m
         spot_tol=p["hold_spot_tol"], volt_tol=p["hold_volt_tol"], integral_hz=p["hold_integral_hz"],
         rolloff_hz=p["hold_rolloff_hz"], rolloff_order=int(p["hold_rolloff_order"]),
         input_noise=p["hold_input_noise"], psd_noise=rig.psd_noise_lsb * rig.psd_lsb, offset_noise=p["hold_offset_noise"],
+        beam_noise=p["hold_beam_noise"],
     )
     d.k_spring = k
     d.modes = _oscillatory_modes(A, C, rig.dt, 2)
@@ -837,7 +871,7 @@ class FineController:
             "land_tolerance": self._tol_land,
             "rest_x": self._rest,
             "ring_amplitude": ring,
-            "pairs": self._pairs,
+            "pairs": self._pairs_total,
             "slip_correction": self._slip_corr,
             "last_slip": self._last_slip,
             "hold_clamp": self.hold_clamp,
@@ -868,12 +902,14 @@ class FineController:
         self._rest: float | None = None
         self._rest_t = 0.0
         self._ph: list[complex] = []
-        self._pairs = 0
+        self._pairs = 0  # in this stepping episode
+        self._pairs_total = 0
         self._last_slip: float | None = None
         self._lqg: _Lqg | None = None
         self._free: _Lqg | None = None
         self._free_primed = False
         self._fit: _RestFit | None = None
+        self._fit_enc: float | None = None
         self._fitA: _RestFit | None = None
         self._pulses: list[tuple[float, float]] = []
         self._pair_pred = 0.0
@@ -882,6 +918,8 @@ class FineController:
         self._s_ref: float | None = None
         self._pdir = 1.0
         self._err_f = 0.0
+        self._err_slow = 0.0
+        self._v_slow = 0.0
         self._clamp_timer = 0.0
         self._hold_since: float | None = None
         self._unload: list[tuple[float, float]] = []
@@ -913,6 +951,7 @@ class FineController:
         return 0.0
 
     def _new_window(self, t_start: float) -> _RestFit:
+        self._fit_enc = None
         tw = self.params["rest_window_periods"] * self._period
         return _RestFit(self._lams, t_start, t_start + tw - 0.5 * self.dt)
 
@@ -936,11 +975,10 @@ class FineController:
             corr = self._slip_corr
             self.start(t, 0.0, self._theta)
             self._slip_corr = corr
-            return 0.0 if self._mode != "free" else self._do_free(t, y)
         return 0.0
 
     def _enter_free(self, t: float, u_now: float, reason: str) -> float:
-        self._stuck = False
+        self._stuck = False if self.spring else None  # the nominal design never asks
         self._reason = reason
         self._lqg = self._free
         # the LQG starts from its own equilibrium (a free hub needs no steady
@@ -996,13 +1034,13 @@ class FineController:
             if el >= p["probe_quiet"] - 0.5 * self.dt and self._s_ref is not None:
                 self._pdir = 1.0 if self._target >= self._s_ref else -1.0
                 self._set(t, "probe", "on")
-                self._fitA = _RestFit(self._lams, t + p["rest_settle"], t + self._period - 0.5 * self.dt)
+                self._fitA = _RestFit(self._lams, t + p["rest_settle"], t + p["probe_periods"] * self._period - 0.5 * self.dt)
                 return self._pdir * p["probe_voltage"]
             return 0.0
         if self._phase == "on":
             if y is not None and abs(y - self._s_ref) > thr:
                 return self._enter_free(t, self._u_prev, "probe: the spot ran with the probe step")
-            if el >= self._period - 0.5 * self.dt:
+            if el >= p["probe_periods"] * self._period - 0.5 * self.dt:
                 self._set(t, "probe", "off")
                 self._fit = self._new_window(t + p["rest_settle"])
                 return 0.0
@@ -1036,7 +1074,12 @@ class FineController:
             k = self._hold_nominal.k_spring * self._g0_nominal / g0
         k = min(self.k_limits[1], max(self.k_limits[0], k))
         self._k_id = k
-        self.hold_design = design_hold(self.rig, self.params, k, self.model)
+        for kk in (k, 1.01 * k):
+            try:
+                self.hold_design = design_hold(self.rig, self.params, kk, self.model)
+                break
+            except FineControllerError:  # pragma: no cover - a near-degenerate pencil; keep the nominal design
+                self.hold_design = self._hold_nominal
         self._g0 = self._dc_gain(self.hold_design)
         self._tol_land = min(self.params["land_tolerance"], self.params["land_fraction"] * self._g0 * self.hold_clamp)
 
@@ -1065,6 +1108,7 @@ class FineController:
             return self._enter_hold(t)
         self._pulses = plan
         self._pairs += 1
+        self._pairs_total += 1
         self._rest_before = self._rest
         self._set(t, "step", "pair")
         return self._do_step(t, self._last_y)
@@ -1153,12 +1197,16 @@ class FineController:
             return u
         # measure
         self._fit.add(t, y)
+        if self._fit_enc is None and t >= self._fit.t_start - 0.5 * self.dt:
+            self._fit_enc = self._theta
         if y is None and t - self._t_valid > 2.0 * self._period:
             return self._fallback(t, "spot lost while micro-stepping")
         if not self._fit.done(t):
             return self._u_base
-        if not self._window_ok(self._fit):
-            self._fit = self._new_window(t + self.dt)  # ringing took the spot off the PSD: measure again
+        moved = self._fit_enc is not None and abs(self._theta - self._fit_enc) >= 2 * self.rig.encoder_resolution
+        if moved or not self._window_ok(self._fit):
+            # the hub was still sliding, or ringing took the spot off the PSD: measure again
+            self._fit = self._new_window(t + self.dt)
             return self._u_base
         self._rest, self._ph, _ = self._fit.solve()
         self._rest_t = self._fit.t_end
@@ -1178,8 +1226,11 @@ class FineController:
         self._lqg = lq
         self._enc_ref = self._theta
         self._err_f = self._rest - self._target
+        self._err_slow = self._err_f
+        self._v_slow = self._u_base
         self._clamp_timer = 0.0
         self._hold_since = t
+        self._pairs = 0
         self._set(t, "hold", "lqg")
         return self._do_hold(t, self._last_y, first=True)
 
@@ -1206,7 +1257,12 @@ class FineController:
             self._fit = self._new_window(t + p["rest_settle"])
             return 0.0
         u = lq.control(e)
-        if lq.saturated and abs(self._err_f) > self._tol_land:
+        # on the clamp with the spot off target, both averaged over a ringing period
+        b = self.dt / self._period
+        self._v_slow += b * (lq.v_raw - self._v_slow)
+        if e is not None:
+            self._err_slow += b * (e - self._err_slow)
+        if abs(self._v_slow) >= 0.95 * self.hold_clamp and abs(self._err_slow) > self._tol_land:
             self._clamp_timer += self.dt
         else:
             self._clamp_timer = 0.0
