@@ -36,7 +36,7 @@ BENCH_REQS := requirements-bench-env.txt requirements.txt requirements-test.txt
 
 PYTEST_ARGS ?= -q test
 DEMO_OUT ?= bags/demo
-DEMO_ARGS ?= --initial-angle 0.3 --out $(DEMO_OUT) --json $(DEMO_OUT)/summary.json
+DEMO_ARGS ?= --initial-angle 0.3 --out $(DEMO_OUT) --json $(DEMO_OUT)/summary.json --plot $(DEMO_OUT)/spot.png
 
 COLCON ?= $(PY) -m colcon
 COLCON_ARGS ?=

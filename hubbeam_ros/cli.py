@@ -58,7 +58,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     out = Path(args.out)
     res = run_sim(
         seed=args.seed, duration=args.duration, initial_angle=args.initial_angle, plant=args.plant,
-        out=out, storage=args.storage, overwrite=args.overwrite, node_overrides=_parse_sets(args.set),
+        out=out, storage=args.storage, compression=args.compression, overwrite=args.overwrite, node_overrides=_parse_sets(args.set),
         progress=None if args.quiet else print_progress, profile=args.profile,
     )
     s = res.summary
@@ -185,6 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="bags/sim", metavar="BAGDIR", help="bag directory to write (default bags/sim)")
     s.add_argument("--json", default=None, metavar="FILE", help="write the run summary as JSON")
     s.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
+    s.add_argument("--compression", choices=("zstd",), default=None, help="MCAP chunk compression (default none, as ros2 bag record)")
     s.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
     s.add_argument("--plot", default=None, metavar="PNG", help="save a plot of |spot| (log scale, with the 10 mm and 50 um bounds)")
     s.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", help="override a node parameter (repeatable)")

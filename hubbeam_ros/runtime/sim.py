@@ -70,6 +70,7 @@ def run_sim(
     plant: str | None = None,
     out: str | Path | None = None,
     storage: str = "mcap",
+    compression: str | None = None,
     overwrite: bool = False,
     node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
     progress: Callable[[float, float], None] | None = None,
@@ -93,7 +94,7 @@ def run_sim(
     if out is not None:
         from .bag import BagWriter
 
-        recorder = BagWriter(out, storage=storage, overwrite=overwrite,
+        recorder = BagWriter(out, storage=storage, overwrite=overwrite, compression=compression,
                              custom_data={"hubbeam.seed": str(seed), "hubbeam.tool": "hubbeam sim"})
         recorder.open()
     t_list: list[float] = []
