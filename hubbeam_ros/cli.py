@@ -168,6 +168,20 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_urdf(args: argparse.Namespace) -> int:
+    from .rig import load_rig
+    from .rig.urdf import urdf_from_rig
+
+    text = urdf_from_rig(load_rig(args.rig))
+    if args.out:
+        from pathlib import Path
+
+        Path(args.out).write_text(text)
+    else:
+        print(text, end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hubbeam", description="Hub-beam pointing rig: model, simulation, diagnosis.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -176,6 +190,11 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--modes", type=int, default=2, help="cantilever modes per beam (default 2, the nominal model)")
     m.add_argument("--rig", default=None, help="rig YAML (default config/rig.yaml)")
     m.set_defaults(func=_cmd_model)
+
+    u = sub.add_parser("urdf", help="print the rig's URDF (generated from config/rig.yaml)")
+    u.add_argument("--rig", default=None, help="rig YAML (default config/rig.yaml)")
+    u.add_argument("--out", default=None, metavar="FILE", help="write it to FILE")
+    u.set_defaults(func=_cmd_urdf)
 
     s = sub.add_parser("sim", help="run the whole node graph on the embedded runtime and record a bag")
     s.add_argument("--seed", type=int, default=0, help="seed of the plant stand-in and the sensor noise (default 0)")

@@ -1,4 +1,4 @@
-"""The simulated graph under rclpy: plant stand-in, drivers, controllers, supervisor, TF.
+"""The simulated graph under rclpy: plant stand-in, drivers, controllers, supervisor, URDF + TF.
 
     ros2 launch hubbeam_ros sim.launch.py [namespace:=hubbeam] [seed:=0]
         [initial_angle:=0.3] [plant:=MODULE:FACTORY] [record:=false] [bag:=bags/sim]
@@ -14,7 +14,7 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from hubbeam_ros.launch_support import graph_nodes, record_command
+from hubbeam_ros.launch_support import graph_nodes, record_command, robot_description
 
 
 def _nodes(context):
@@ -35,6 +35,9 @@ def _nodes(context):
              parameters=n.parameters + [overrides.get(n.name, {})], output="screen")
         for n in graph_nodes(simulated=True)
     ]
+    actions.append(Node(package="robot_state_publisher", executable="robot_state_publisher", namespace=ns,
+                        parameters=[{"robot_description": robot_description()}],
+                        remappings=[("joint_states", "encoder")], output="screen"))
     actions.append(ExecuteProcess(
         cmd=record_command(ns, LaunchConfiguration("bag").perform(context)),
         condition=IfCondition(LaunchConfiguration("record")), output="screen"))
