@@ -31,32 +31,21 @@ class RigConfigError(ValueError):
 
 
 def rig_yaml_path() -> Path:
-    """Locate ``config/rig.yaml``.
-
-    Search order: ``$HUBBEAM_RIG`` (a file), the source tree next to this
-    package, then an installed ``share/hubbeam_ros/config/rig.yaml`` under any
-    parent prefix of this file (colcon install) or ``sys.prefix`` (pip).
-    """
+    """Locate ``config/rig.yaml``: ``$HUBBEAM_RIG`` (a file), else in the package's
+    ``config/`` directory (:func:`hubbeam_ros.parameters.config_dir`: the source tree,
+    or an installed ``share/hubbeam_ros/config``)."""
     env = os.environ.get("HUBBEAM_RIG")
     if env:
         p = Path(env)
         if not p.is_file():
             raise RigConfigError(f"HUBBEAM_RIG={env} is not a file")
         return p
-    here = Path(__file__).resolve()
-    candidates = [here.parents[2] / "config" / "rig.yaml"]
-    for parent in here.parents:
-        candidates.append(parent / "share" / "hubbeam_ros" / "config" / "rig.yaml")
-    import sys
+    from ..parameters import ParameterError, config_dir
 
-    candidates.append(Path(sys.prefix) / "share" / "hubbeam_ros" / "config" / "rig.yaml")
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise RigConfigError(
-        "config/rig.yaml not found; looked in: " + ", ".join(str(c) for c in candidates[:3]) + ", ..."
-        " (set HUBBEAM_RIG to the file's path)"
-    )
+    try:
+        return config_dir() / "rig.yaml"
+    except ParameterError as e:
+        raise RigConfigError(f"config/rig.yaml not found ({e}); set HUBBEAM_RIG to the file's path") from None
 
 
 def load_rig_dict(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
