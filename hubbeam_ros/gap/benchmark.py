@@ -1,0 +1,333 @@
+"""``hubbeam gap-benchmark``: the diagnosis against the plant stand-in, one hidden effect per case.
+
+Each case draws one effect of the vocabulary (all but ``unexplained``, plus
+``none``) with a magnitude from a realistic range (:data:`RANGES`), builds
+the stand-in with it (5 modes per beam, exact line of sight; the hysteretic
+LuGre law for ``hub_stiction``, the datasheet's sliding law otherwise; the
+stand-in's own effect code), runs it on three excitations -- a fit bag of
+pulses and two validation bags of another shape (steps; a closed-loop slew
+through :func:`hubbeam_ros.control.closed_loop.run_closed_loop` when that
+exists, else slow sweeps that keep the spot on the PSD) -- passes the
+outputs through the sensor chain, writes real rosbag2 bags through
+:mod:`hubbeam_ros.runtime.bag`, reads them back and diagnoses them without the
+label. It reports the confusion matrix, the accuracy, the median shrink on
+the validation bags of the cases with an effect, and the time per case.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..rig.params import load_rig, load_rig_dict, with_overrides
+from ..rig.plant import simulate
+from ..rig.sensors import Dac
+from ..rig.standin import draw_friction, standin_from_settings
+from .candidates import VOCABULARY
+from .diagnosis import diagnose
+from .recording import recording_from_bag, recording_from_outputs, write_bag
+
+__all__ = ["CLASSES", "RANGES", "draw_case", "excitation", "run_benchmark", "format_report"]
+
+#: Benchmark labels: every vocabulary entry except 'unexplained'.
+CLASSES = tuple(v for v in VOCABULARY if v != "unexplained")
+
+#: Magnitude ranges of the hidden effects (relative factors are drawn on either side of 1).
+RANGES = {
+    "hub_stiction": "LuGre, break-away ratio U[1.1, 1.6], presliding log-U[3, 30] urad (datasheet ranges)",
+    "coulomb_friction": "coulomb x U[0.6, 0.8] or x U[1.25, 1.6]",
+    "viscous_friction": "viscous U[0.025, 0.06] N m s/rad (datasheet 0.010)",
+    "tip_mass": "point mass x U[0.7, 0.85] or x U[1.2, 1.5]",
+    "modal_damping": "both damping ratios x U[0.4, 0.6] or x U[1.8, 3.0]",
+    "motor_gain": "gain U[0.8, 0.92] or U[1.08, 1.2]",
+    "actuator_deadzone": "dead band U[0.15, 0.5] V",
+    "input_delay": "delay U[2, 10] ms",
+    "strain_gain": "gauge factor U[0.9, 0.96] or U[1.04, 1.1]",
+    "psd_tilt": "tilt U[8, 20] deg",
+    "none": "the datasheet rig (5 modes, exact line of sight)",
+}
+
+
+def _two_sided(rng, lo_band, hi_band) -> float:
+    return float(rng.uniform(*lo_band) if rng.random() < 0.5 else rng.uniform(*hi_band))
+
+
+def draw_case(label: str, seed: int) -> tuple[dict, dict, dict]:
+    """(rig overrides, stand-in settings, truth) for one case."""
+    rig = load_rig()
+    rng = np.random.default_rng([int(seed), 0xB3])
+    over: dict = {}
+    settings: dict = {"friction": {"law": "nominal"}, "effects": {}}
+    truth: dict = {}
+    if label == "hub_stiction":
+        fr = draw_friction(rig, seed)
+        settings["friction"] = dict(fr)  # the stand-in's own hysteretic law (LuGre)
+        truth = dict(fr)
+    elif label == "coulomb_friction":
+        v = rig.coulomb * _two_sided(rng, (0.6, 0.8), (1.25, 1.6))
+        settings["friction"]["coulomb"] = v
+        truth = {"coulomb": v}
+    elif label == "viscous_friction":
+        v = float(rng.uniform(0.025, 0.06))
+        settings["friction"]["viscous"] = v
+        truth = {"viscous": v}
+    elif label == "tip_mass":
+        v = rig.m_d * _two_sided(rng, (0.7, 0.85), (1.2, 1.5))
+        over["beam.point_mass"] = v
+        truth = {"point_mass": v}
+    elif label == "modal_damping":
+        lo = rng.random() < 0.5
+        f1, f2 = (rng.uniform(0.4, 0.6, 2) if lo else rng.uniform(1.8, 3.0, 2))
+        z = [rig.zeta[0] * f1, rig.zeta[1] * f2]
+        over["beam.damping_ratio"] = [float(z[0]), float(z[1])]
+        truth = {"zeta_1": float(z[0]), "zeta_2": float(z[1])}
+    elif label == "motor_gain":
+        v = _two_sided(rng, (0.8, 0.92), (1.08, 1.2))
+        settings["effects"]["motor_gain"] = v
+        truth = {"gain": v}
+    elif label == "actuator_deadzone":
+        v = float(rng.uniform(0.15, 0.5))
+        settings["effects"]["deadzone"] = v
+        truth = {"deadzone": v}
+    elif label == "input_delay":
+        v = float(rng.uniform(0.002, 0.010))
+        settings["effects"]["input_delay"] = v
+        truth = {"delay": v}
+    elif label == "strain_gain":
+        v = _two_sided(rng, (0.9, 0.96), (1.04, 1.1))
+        settings["effects"]["strain_gain"] = v
+        truth = {"strain_gain": v}
+    elif label == "psd_tilt":
+        v = math.radians(float(rng.uniform(8.0, 20.0)))
+        settings["effects"]["psd_tilt"] = v
+        truth = {"tilt": v}
+    elif label != "none":
+        raise ValueError(f"unknown benchmark label {label!r}")
+    return over, settings, truth
+
+
+def excitation(kind: str, seed: int, duration: float = 30.0, dt: float = 1e-3) -> tuple[np.ndarray, float]:
+    """(command, initial hub angle) of an open-loop excitation; DAC-quantised.
+
+    ``pulses``: first 10 s of ``sweeps`` (the spot on the PSD), then
+    alternating pulses of 1-4 V for 80-300 ms with 2.5-4 s of rest (beams
+    ring with the hub stopped), and micro-pulses of a few ms.
+    ``sweeps``: slow raised-cosine commands of a few mV (near the friction's
+    low-speed slope), signed to keep a nominal hub near the PSD centre, so that
+    the spot travels millimetres across the PSD without ringing the beams.
+    ``steps``: held steps of 0.4-2.5 V for 0.3-1 s, then 2-3 s of rest.
+    ``doublets``: micro-doublets (+V then -V, a few to 40 ms) near the PSD
+    centre, so that the spot stays in range for long.
+    """
+    rng = np.random.default_rng([int(seed), {"pulses": 1, "steps": 2, "doublets": 3, "sweeps": 4}[kind]])
+    n = int(round(duration / dt))
+    v = np.zeros(n)
+    k = int(0.5 / dt)
+    sign = 1.0
+    theta0 = 0.0
+    if kind in ("sweeps", "pulses"):
+        theta0 = float(rng.uniform(-2e-4, 2e-4))
+        th = theta0
+        stop = n - int(0.5 / dt) if kind == "sweeps" else int(10.0 / dt)
+        slope = 0.2 / 1.17  # hub rate per volt of a nominal hub at low speed, rad/s/V
+        while k < stop - int(2.0 / dt):
+            d = int(rng.uniform(0.5, 1.5) / dt)
+            a = rng.uniform(3e-3, 10e-3)
+            sgn = -np.sign(th) if abs(th) > 2e-4 else (1.0 if rng.random() < 0.5 else -1.0)
+            shape = 0.5 * (1 - np.cos(2 * np.pi * np.arange(d) / d))
+            v[k : k + d] = sgn * a * shape
+            th += sgn * a * 0.5 * d * dt * slope
+            k += d + int(rng.uniform(0.5, 1.5) / dt)
+        k = max(k, stop)
+    if kind == "pulses":
+        while k < n - int(1.0 / dt):
+            if rng.random() < 0.3:
+                a, d = rng.uniform(2.0, 4.0), int(rng.uniform(3, 8))
+            else:
+                a, d = rng.uniform(1.0, 4.0), int(rng.uniform(0.08, 0.3) / dt)
+            v[k : k + d] = sign * a
+            sign = -sign
+            k += d + int(rng.uniform(2.5, 4.0) / dt)
+    elif kind == "steps":
+        while k < n - int(1.0 / dt):
+            a, d = rng.uniform(0.4, 2.5), int(rng.uniform(0.3, 1.0) / dt)
+            v[k : k + d] = sign * a
+            sign = -sign
+            k += d + int(rng.uniform(2.0, 3.0) / dt)
+    elif kind == "doublets":
+        theta0 = float(rng.uniform(-3e-4, 3e-4))
+        while k < n - int(1.0 / dt):
+            a, d = rng.uniform(0.6, 3.0), int(rng.uniform(3, 40))
+            v[k : k + d] = sign * a
+            v[k + d : k + 2 * d] = -sign * a
+            if rng.random() < 0.5:
+                sign = -sign
+            k += 2 * d + int(rng.uniform(1.5, 3.0) / dt)
+    elif kind != "sweeps":
+        raise ValueError(f"unknown excitation {kind!r}")
+    rig = load_rig()
+    return np.asarray(Dac.from_rig(rig)(v)), theta0
+
+
+def _closed_loop(plant, rig, seed: int, duration: float):
+    """A closed-loop slew through the control layer's run_closed_loop, if it exists and fits."""
+    try:
+        from ..control.closed_loop import run_closed_loop  # type: ignore[import-not-found]
+    except Exception:  # noqa: BLE001 - not built yet
+        return None
+    try:
+        res = run_closed_loop(plant, rig, seed=seed, duration=duration, initial_angle=0.05)
+    except Exception as e:  # noqa: BLE001 - report and fall back
+        print(f"gap-benchmark: run_closed_loop failed ({e}); using open-loop sweeps", file=sys.stderr)
+        return None
+    get = (lambda k: res[k]) if isinstance(res, dict) else (lambda k: getattr(res, k))
+    try:
+        volt = np.asarray(get("voltage"), dtype=float)
+        outs = {k: np.asarray(get(k), dtype=float) for k in ("hub_angle", "strain_a", "strain_b", "spot_x")}
+    except Exception:  # noqa: BLE001 - unknown result shape
+        print("gap-benchmark: run_closed_loop result lacks voltage/hub_angle/strain/spot arrays; using sweeps", file=sys.stderr)
+        return None
+    return volt, outs
+
+
+def make_case_bags(label: str, seed: int, out: Path, duration: float = 30.0, storage: str = "mcap") -> dict:
+    """Simulate one case on its three excitations and write its bags under ``out``."""
+    over, settings, truth = draw_case(label, seed)
+    rig_d = with_overrides(load_rig_dict(), over) if over else load_rig_dict()
+    rig_true = load_rig(rig_d)
+    sensor_rig = load_rig()
+    bags = {}
+    for role, kind in (("fit", "pulses"), ("val1", "steps"), ("val2", "closed_loop")):
+        plant = standin_from_settings(rig_true, settings)
+        rng = np.random.default_rng([int(seed), {'fit': 11, 'val1': 12, 'val2': 13}[role]])
+        cl = _closed_loop(plant, rig_true, seed, duration) if kind == "closed_loop" else None
+        if cl is not None:
+            volt, outs = cl
+        else:
+            kind = "sweeps" if kind == "closed_loop" else kind
+            volt, th0 = excitation(kind, seed, duration)
+            plant = standin_from_settings(rig_true, settings)
+            outs = simulate(plant, volt, rig_true.dt, hub_angle=th0)
+        rec = recording_from_outputs(sensor_rig, outs, volt, rng, source=f"{label}-{seed}-{role}")
+        path = out / f"case{seed:03d}_{label}_{role}"
+        write_bag(rec, path, storage=storage if role != "val1" else "sqlite3")
+        bags[role] = {"path": str(path), "excitation": kind}
+    return {"label": label, "seed": seed, "truth": truth, "rig_overrides": over, "settings": settings, "bags": bags}
+
+
+def run_benchmark(
+    cases: int = 33,
+    seed: int = 0,
+    out: str | Path | None = None,
+    duration: float = 30.0,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Generate ``cases`` cases (labels cycling through :data:`CLASSES`), diagnose each, summarise."""
+    tmp = None
+    if out is None:
+        tmp = tempfile.mkdtemp(prefix="hubbeam-gap-bench-")
+        out_dir = Path(tmp)
+    else:
+        out_dir = Path(out)
+        out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    try:
+        for i in range(cases):
+            label = CLASSES[i % len(CLASSES)]
+            cs = seed + i
+            t0 = time.perf_counter()
+            case = make_case_bags(label, cs, out_dir, duration)
+            t_gen = time.perf_counter() - t0
+            t1 = time.perf_counter()
+            c1 = time.process_time()
+            fit = recording_from_bag(case["bags"]["fit"]["path"])
+            vals = [recording_from_bag(case["bags"][r]["path"]) for r in ("val1", "val2")]
+            d = diagnose(fit, vals)
+            t_diag = time.perf_counter() - t1
+            c_diag = time.process_time() - c1
+            v = d.doc["verdict"]
+            row = {
+                "case": i,
+                "seed": cs,
+                "label": label,
+                "truth": case["truth"],
+                "verdict": v["effect"],
+                "correct": v["effect"] == label,
+                "gap_before": v["gap_before"],
+                "gap_after": v["gap_after"],
+                "floor": v["floor"],
+                "shrink": v["shrink"],
+                "params": v["params"],
+                "runner_up": d.doc["ranking"][1]["effect"] if len(d.doc["ranking"]) > 1 else None,
+                "best": d.doc["ranking"][0]["effect"],
+                "t_generate_s": round(t_gen, 2),
+                "t_diagnose_s": round(t_diag, 2),
+                "cpu_diagnose_s": round(c_diag, 2),
+                "excitations": {k: b["excitation"] for k, b in case["bags"].items()},
+            }
+            rows.append(row)
+            if progress:
+                progress(
+                    f"case {i + 1}/{cases} {label:<18} -> {v['effect']:<18} {'ok ' if row['correct'] else 'BAD'} "
+                    f"gap {v['gap_before']:.2f} -> {v['gap_after']:.2f} (floor {v['floor']:.2f}, shrink {v['shrink']:.0%}) "
+                    f"diagnosis {t_diag:.1f} s wall / {c_diag:.1f} s CPU, bags {t_gen:.1f} s"
+                )
+            if out is None:
+                for b in case["bags"].values():
+                    shutil.rmtree(b["path"], ignore_errors=True)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return summarise(rows)
+
+
+def summarise(rows: list[dict]) -> dict:
+    labels = list(CLASSES)
+    verdicts = list(VOCABULARY)
+    conf = {a: {b: 0 for b in verdicts} for a in labels}
+    for r in rows:
+        conf[r["label"]][r["verdict"]] += 1
+    eff = [r["shrink"] for r in rows if r["label"] != "none" and r["correct"]]
+    eff_all = [r["shrink"] for r in rows if r["label"] != "none"]
+    times = [r["t_diagnose_s"] for r in rows]
+    cpu = [r["cpu_diagnose_s"] for r in rows]
+    return {
+        "cases": len(rows),
+        "accuracy": round(sum(r["correct"] for r in rows) / max(len(rows), 1), 4),
+        "median_shrink_effect_cases": round(float(np.median(eff_all)), 4) if eff_all else None,
+        "median_shrink_correct_effect_cases": round(float(np.median(eff)), 4) if eff else None,
+        "time_per_case_s": {
+            "median": round(float(np.median(times)), 2),
+            "max": round(float(np.max(times)), 2),
+            "cpu_median": round(float(np.median(cpu)), 2),
+            "cpu_max": round(float(np.max(cpu)), 2),
+        } if times else None,
+        "confusion": conf,
+        "ranges": RANGES,
+        "rows": rows,
+    }
+
+
+def format_report(summary: dict) -> str:
+    labels = list(summary["confusion"])
+    cols = [c for c in VOCABULARY if any(summary["confusion"][a][c] for a in labels) or c in labels]
+    short = {c: c.replace("_friction", "_fr").replace("actuator_", "").replace("modal_", "m_")[:9] for c in cols}
+    lines = ["confusion matrix (rows: hidden effect, columns: verdict)"]
+    lines.append(" " * 19 + " ".join(f"{short[c]:>9}" for c in cols))
+    for a in labels:
+        lines.append(f"{a:<19}" + " ".join(f"{summary['confusion'][a][c] or '.':>9}" for c in cols))
+    lines.append(
+        f"accuracy {summary['accuracy']:.1%} over {summary['cases']} cases; median shrink on validation bags "
+        f"(cases with an effect) {summary['median_shrink_effect_cases']:.1%}; "
+        f"time per case (diagnosis of 3 bags, read from disk) median {summary['time_per_case_s']['median']:.1f} s wall / "
+        f"{summary['time_per_case_s']['cpu_median']:.1f} s CPU, max {summary['time_per_case_s']['max']:.1f} s wall / "
+        f"{summary['time_per_case_s']['cpu_max']:.1f} s CPU"
+    )
+    return "\n".join(lines)

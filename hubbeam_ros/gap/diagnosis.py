@@ -1,0 +1,572 @@
+"""The sim-to-real diagnosis: where the gap lies, which effect causes it, how far it shrinks.
+
+Pipeline (:func:`diagnose`):
+
+1. Each recording is prepared (:class:`Prepared`): the nominal-model Kalman
+   estimate, back-to-back prediction segments (re-anchored every
+   ``horizon`` seconds), the nominal model's multi-step-ahead residuals, its
+   free run from the initial state, and the floor
+   (:mod:`hubbeam_ros.gap.floor`).
+2. Localisation: the gap per channel, per segment with the regime labelled
+   (hub slewing, settling, hub at rest), and per mode: the modes of the
+   mean gauge strain in the recording and in the nominal model's free run,
+   window by window (:mod:`hubbeam_ros.gap.modes`).
+3. Every vocabulary effect is fitted on the fit data (a batched grid search,
+   :mod:`hubbeam_ros.gap.candidates`) and scored on the withheld data: the
+   ``--validate`` recordings, or else a withheld third of the segments of the
+   one recording (every third segment). Ranking by withheld gap.
+4. Verdict: ``none`` if the nominal model is within the floor's margin on
+   the withheld data (:data:`NONE_MARGIN`); else the best candidate if it
+   closes at least :data:`MIN_SHARE` of the above-floor gap; else
+   ``unexplained`` if the gap is clear (:data:`UNEXPLAINED_MIN` floors), ``none``
+   if it is not. The best two
+   together are tried and reported when they beat the best one.
+
+The gap metric is documented in :mod:`hubbeam_ros.gap.metric`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..rig.params import Rig, load_rig
+from .candidates import EFFECTS, Candidate, candidates
+from .errors import TooShortError
+from .estimator import KalmanEstimate, kalman_estimate
+from .floor import truncation_floor
+from .metric import gap_by_channel, normalized_residuals
+from .model import CHANNELS, ModelSpec, nominal_spec
+from .modes import modal_estimate
+from .predict import Segments, free_run, make_segments, predict
+from .recording import Recording
+
+__all__ = ["diagnose", "Diagnosis", "Prepared", "prepare", "NONE_MARGIN", "MIN_SHARE", "UNEXPLAINED_MIN", "HORIZON"]
+
+#: Prediction horizon between re-anchorings, s.
+HORIZON = 2.0
+#: ``none`` if the nominal gap is within this factor of the floor.
+NONE_MARGIN = 1.25
+#: An effect must close at least this share of the above-floor gap.
+MIN_SHARE = 0.6
+#: ``unexplained`` needs a nominal gap of at least this many floors; a smaller gap that
+#: no candidate closes is within what the floor's own spread allows: ``none``.
+UNEXPLAINED_MIN = 2.0
+#: Regime threshold on the estimated hub rate, rad/s (slewing above).
+SLEW_RATE = 0.02
+
+
+def _log(progress, msg: str) -> None:
+    if progress:
+        progress(msg)
+
+
+@dataclass
+class Prepared:
+    """One recording made ready for scoring."""
+
+    rec: Recording
+    role: str  # 'fit', 'validate', 'fit+validate'
+    est: KalmanEstimate
+    seg: Segments
+    fit_idx: np.ndarray  # segments used to fit
+    val_idx: np.ndarray  # segments used to score
+    nominal_res: np.ndarray  # (S, N, 4), in floor units
+    floor: dict
+    scale: np.ndarray  # (4,) per-channel floor in sensor-sigma units
+    x0: np.ndarray
+    free_nominal: np.ndarray  # (n, 4)
+    regimes: list[str] = field(default_factory=list)
+    rig: Rig | None = None
+
+
+def prepare(rec: Recording, rig: Rig, role: str, horizon: float = HORIZON, seed: int = 0) -> Prepared:
+    est = kalman_estimate(rec, rig)
+    N = int(round(horizon / rec.dt))
+    seg = make_segments(rec.n, N)
+    spec = nominal_spec(rig)
+    x0 = est.x[0].copy()
+    x0[len(x0) // 2 :] = 0.0  # at rest at the start
+    fl = truncation_floor(rec, rig, x0, seg, seed=seed)
+    scale = np.array([x if np.isfinite(x) else 1.0 for x in fl["by_channel"]])
+    scale = np.maximum(scale, 1.0)
+    fl["residuals"] = fl["residuals"] / scale
+    res = normalized_residuals(rec, predict([spec], rec, est, seg), seg, rig, scale)[0]
+    S = seg.S
+    allidx = np.arange(S)
+    if role == "fit":
+        fit_idx, val_idx = allidx, np.array([], dtype=int)
+    elif role == "validate":
+        fit_idx, val_idx = np.array([], dtype=int), allidx
+    else:  # one recording: every third segment withheld
+        val_idx = allidx[allidx % 3 == 2]
+        fit_idx = allidx[allidx % 3 != 2]
+        if len(val_idx) == 0:
+            raise TooShortError(
+                f"{rec.source}: {rec.duration:.1f} s is too short to fit and withhold data from one bag "
+                f"(needs 3 prediction windows of {horizon:.0f} s, i.e. at least {3 * horizon + 0.1:.1f} s; or pass --validate BAG)"
+            )
+    regimes = [regime(rec, est, a, a + N + 1, rig) for a in seg.starts]
+    return Prepared(
+        rec=rec,
+        role=role,
+        est=est,
+        seg=seg,
+        fit_idx=fit_idx,
+        val_idx=val_idx,
+        nominal_res=res,
+        floor=fl,
+        scale=scale,
+        x0=x0,
+        free_nominal=free_run(spec, rec, x0),
+        regimes=regimes,
+        rig=rig,
+    )
+
+
+def regime(rec: Recording, est: KalmanEstimate, a: int, b: int, rig: Rig) -> str:
+    """Label samples ``a:b``: 'hub at rest' (the encoder stays within 2 counts),
+    'hub slewing' (estimated hub rate reaches :data:`SLEW_RATE`), else 'settling'."""
+    enc = rec.encoder[a:b]
+    if np.ptp(enc) <= 2.5 * rig.encoder_resolution:
+        return "hub at rest"
+    nd = est.x.shape[1] // 2
+    return "hub slewing" if np.abs(est.x[a:b, nd]).max() >= SLEW_RATE else "settling"
+
+
+def _pooled(res_list: list[np.ndarray]) -> float:
+    ss = 0.0
+    n = 0
+    for r in res_list:
+        ok = np.isfinite(r)
+        ss += float(np.where(ok, r * r, 0.0).sum())
+        n += int(ok.sum())
+    return math.sqrt(ss / max(n, 1))
+
+
+def _score(specs: list[ModelSpec], preps: list[Prepared], which: str, rig: Rig) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Pooled gap of each spec over the ``which`` ('fit' or 'val') segments of ``preps``;
+    also the residual arrays per prep, (G, S', N, 4)."""
+    G = len(specs)
+    ss = np.zeros(G)
+    cnt = np.zeros(G)
+    per = []
+    for p in preps:
+        idx = p.fit_idx if which == "fit" else p.val_idx
+        if len(idx) == 0:
+            per.append(None)
+            continue
+        seg = p.seg.subset(idx)
+        r = normalized_residuals(p.rec, predict(specs, p.rec, p.est, seg), seg, rig, p.scale)
+        ok = np.isfinite(r)
+        ss += np.where(ok, r * r, 0.0).sum(axis=(1, 2, 3))
+        cnt += ok.sum(axis=(1, 2, 3))
+        per.append(r)
+    return np.sqrt(ss / np.maximum(cnt, 1)), per
+
+
+def _corr_length(r: np.ndarray) -> float:
+    """Integrated autocorrelation length (samples) of residuals (S, N, 4), the largest channel."""
+    best, tau = -1.0, 1.0
+    for c in range(r.shape[-1]):
+        x = r[..., c]
+        ok = np.isfinite(x)
+        if ok.sum() < 100:
+            continue
+        e = float(np.nansum(x**2))
+        if e <= best:
+            continue
+        best = e
+        z = np.where(ok, x, 0.0)
+        z = z - z.mean(axis=1, keepdims=True)
+        N = z.shape[1]
+        f = np.fft.rfft(z, 2 * N, axis=1)
+        ac = np.fft.irfft(f * f.conj(), axis=1)[:, :N].sum(axis=0)
+        ac = ac / ac[0] if ac[0] > 0 else ac
+        neg = np.flatnonzero(ac < 0.05)
+        L = int(neg[0]) if len(neg) else N
+        tau = float(1.0 + 2.0 * ac[1:L].sum())
+    return max(1.0, tau)
+
+
+@dataclass
+class Fit:
+    candidate: Candidate
+    values: list[float]
+    sigma: list[float | None]
+    fit_gap: float
+    spec: ModelSpec
+    evaluations: int = 0
+
+
+def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], rig: Rig, n_coarse: int | None = None) -> Fit:
+    """Fit one candidate's parameters on the fit segments (batched grid search).
+
+    1-D: 9 grid points, then 7 around the best, then a parabolic step (tip mass,
+    whose every point needs a new mode search: 7, then 5).
+    2-D: 5 x 5, then 5 x 5 around the best, then a parabolic step per axis.
+    """
+    ps = cand.params
+    dim = len(ps)
+    costly = cand.family == "beam" and cand.effect == "tip_mass"  # each point finds new beam modes
+    nc = n_coarse or ((7 if costly else 9) if dim == 1 else 5)
+    nf = (5 if costly else 7) if dim == 1 else 5
+    evals = 0
+    # coarse grid (in search coordinates)
+    axes = [p.to_u(p.grid(nc)) for p in ps]
+    pts = np.array(np.meshgrid(*axes, indexing="ij")).reshape(dim, -1).T
+    vals = [[float(p.from_u(u)) for p, u in zip(ps, pt)] for pt in pts]
+    gaps, _ = _score([cand.spec(nominal, v) for v in vals], preps, "fit", rig)
+    evals += len(vals)
+    i = int(np.argmin(gaps))
+    centre = pts[i]
+    steps = [ax[1] - ax[0] for ax in axes]
+    # fine grid around the best cell
+    faxes = []
+    for d, p in enumerate(ps):
+        lo_u, hi_u = p.to_u(p.lo), p.to_u(p.hi)
+        a = max(lo_u, centre[d] - steps[d])
+        b = min(hi_u, centre[d] + steps[d])
+        faxes.append(np.linspace(a, b, nf))
+    fpts = np.array(np.meshgrid(*faxes, indexing="ij")).reshape(dim, -1).T
+    fvals = [[float(p.from_u(u)) for p, u in zip(ps, pt)] for pt in fpts]
+    fgaps, _ = _score([cand.spec(nominal, v) for v in fvals], preps, "fit", rig)
+    evals += len(fvals)
+    J = (fgaps**2).reshape([nf] * dim)
+    j = np.unravel_index(int(np.argmin(J)), J.shape)
+    best_u = np.array([faxes[d][j[d]] for d in range(dim)])
+    best_J = float(J[j])
+    # parabolic step per axis through the best point and its neighbours; curvature -> sigma
+    new_u = best_u.copy()
+    curv = [None] * dim
+    for d in range(dim):
+        k = j[d]
+        if 0 < k < nf - 1:
+            sl = list(j)
+            ys = []
+            for kk in (k - 1, k, k + 1):
+                sl[d] = kk
+                ys.append(float(J[tuple(sl)]))
+            h = faxes[d][1] - faxes[d][0]
+            c2 = (ys[0] - 2 * ys[1] + ys[2]) / h**2
+            c1 = (ys[2] - ys[0]) / (2 * h)
+            if c2 > 0:
+                new_u[d] = best_u[d] - c1 / c2
+                new_u[d] = float(np.clip(new_u[d], faxes[d][k - 1], faxes[d][k + 1]))
+                curv[d] = c2
+    cand_vals = [float(p.from_u(u)) for p, u in zip(ps, new_u)]
+    best_vals = [float(p.from_u(u)) for p, u in zip(ps, best_u)]
+    g2, per = _score([cand.spec(nominal, cand_vals)], preps, "fit", rig)
+    evals += 1
+    if g2[0] ** 2 <= best_J:
+        values, gfit = cand_vals, float(g2[0])
+    else:
+        values, gfit = best_vals, math.sqrt(best_J)
+        per = None
+    # uncertainty: var(u) = 2 J / (N_eff J''), N_eff = samples / correlation length
+    sig: list[float | None] = [None] * dim
+    nres = sum(int(np.isfinite(r[0]).sum()) for r in (per or []) if r is not None)
+    if per:
+        tau = _corr_length(next(r for r in per if r is not None)[0])
+        neff = max(1.0, nres / tau)
+        for d in range(dim):
+            if curv[d] is not None and curv[d] > 0:
+                su = math.sqrt(2.0 * gfit**2 / (neff * curv[d]))
+                p = ps[d]
+                sig[d] = float(su * values[d]) if p.log else float(su)
+    return Fit(cand, values, sig, gfit, cand.spec(nominal, values), evals)
+
+
+def _windows_modes(p: Prepared, preds: np.ndarray, names: list[str]) -> list[dict]:
+    """Modes per prediction segment: the recording's mean gauge strain and (where the
+    spot stays in range) PSD, against each model's re-anchored prediction of them.
+
+    ``preds`` (G, S, N, 4) are the predictions of the models ``names``. Modes weaker
+    than 5 A/D steps are ignored; each segment keeps its regime label."""
+    rec = p.rec
+    rig = p.rig
+    dt = rec.dt
+    idx = p.seg.sample_index()
+    amin = {"strain": 5.0 * rig.strain_lsb, "psd": 5.0 * rig.psd_lsb}
+    out = []
+    for s, a in enumerate(p.seg.starts):
+        ii = idx[s]
+        sig = {"strain": (0.5 * (rec.strain_a[ii] + rec.strain_b[ii]), 0.5 * (preds[:, s, :, 1] + preds[:, s, :, 2]))}
+        if rec.psd_valid[ii].all():
+            sig["psd"] = (rec.psd_x[ii], preds[:, s, :, 3])
+        w = {"t0": round(float(rec.t[ii[0]]), 3), "t1": round(float(rec.t[ii[-1]]), 3), "regime": p.regimes[s]}
+        for key, (yr, ys) in sig.items():
+            w[key] = {"real": modal_estimate(yr, dt, min_amplitude=amin[key])}
+            for g, nm in enumerate(names):
+                w[key][nm] = modal_estimate(ys[g], dt, min_amplitude=amin[key])
+        out.append(w)
+    return out
+
+
+def _mode_summary(windows: list[dict], names: list[str]) -> list[dict]:
+    """Per signal and regime: the strongest mode in the first (0.3-3.5 Hz) and second
+    (3.5-20 Hz) band, median over the windows where the recording shows one."""
+    out = []
+    for key in ("strain", "psd"):
+        for regime in ("hub at rest", "settling", "hub slewing"):
+            ws = [w for w in windows if w["regime"] == regime and key in w and w[key]["real"]]
+            for band, (lo, hi) in (("first", (0.3, 3.5)), ("second", (3.5, 20.0))):
+                def pick(ms):
+                    c = [m for m in ms if lo <= m["hz"] < hi]
+                    return max(c, key=lambda m: m["amplitude"]) if c else None
+
+                rows = [(pick(w[key]["real"]), {nm: pick(w[key][nm]) for nm in names}) for w in ws]
+                rows = [r for r in rows if r[0] is not None]
+                if not rows:
+                    continue
+                d = {
+                    "signal": "mean strain" if key == "strain" else "psd",
+                    "regime": regime,
+                    "mode": band,
+                    "windows": len(rows),
+                    "real_hz": round(float(np.median([r[0]["hz"] for r in rows])), 3),
+                    "real_damping": round(float(np.median([r[0]["damping"] for r in rows])), 4),
+                }
+                for nm in names:
+                    hz = [r[1][nm]["hz"] for r in rows if r[1][nm] is not None]
+                    zz = [r[1][nm]["damping"] for r in rows if r[1][nm] is not None]
+                    d[f"{nm}_hz"] = round(float(np.median(hz)), 3) if hz else None
+                    d[f"{nm}_damping"] = round(float(np.median(zz)), 4) if zz else None
+                out.append(d)
+    return out
+
+
+@dataclass
+class Diagnosis:
+    """Everything :func:`diagnose` found; :meth:`to_json` gives the contract's document."""
+
+    doc: dict
+    preps: list[Prepared]
+    fits: dict[str, Fit]
+    winner_spec: ModelSpec | None
+    combo_spec: ModelSpec | None
+    rig: Rig
+    val_res: dict[str, list]  # effect -> residual arrays on the withheld segments
+
+    def to_json(self) -> dict:
+        return self.doc
+
+
+def diagnose(
+    fit: Recording,
+    validate: Sequence[Recording] = (),
+    rig: Rig | None = None,
+    *,
+    horizon: float = HORIZON,
+    effects: Sequence[str] = EFFECTS,
+    progress: Callable[[str], None] | None = None,
+    seed: int = 0,
+) -> Diagnosis:
+    """Diagnose the gap between the nominal model and ``fit`` (and ``validate``).
+
+    Parameters
+    ----------
+    fit : Recording
+        The recording the candidates are fitted on (the "real bag").
+    validate : sequence of Recording
+        Other runs of the same rig; the gap before/after is measured on
+        them. Without them, every third segment of ``fit`` is withheld.
+    effects : names of the candidates to try (default: all of the vocabulary's effects).
+    progress : callable, optional
+        Called with one line per stage (the CLI prints them on stderr).
+    """
+    t_start = time.perf_counter()
+    rig = rig if rig is not None else load_rig()
+    fit.check()
+    for v in validate:
+        v.check()
+    _log(progress, f"preparing {fit.source} ({fit.duration:.1f} s): Kalman anchors, nominal predictions, floor")
+    preps = [prepare(fit, rig, "fit" if validate else "fit+validate", horizon, seed)]
+    for i, v in enumerate(validate):
+        _log(progress, f"preparing validation {v.source} ({v.duration:.1f} s)")
+        preps.append(prepare(v, rig, "validate", horizon, seed + 1 + i))
+    fit_preps = [p for p in preps if len(p.fit_idx)]
+    val_preps = [p for p in preps if len(p.val_idx)]
+    nominal = nominal_spec(rig)
+    cands = [c for c in candidates(nominal) if c.effect in effects]
+    fits: dict[str, Fit] = {}
+    for c in cands:
+        t0 = time.perf_counter()
+        f = fit_candidate(c, nominal, fit_preps, rig)
+        fits[c.effect] = f
+        _log(
+            progress,
+            f"  fitted {c.effect:<18} " + ", ".join(f"{p.name}={v:.4g}" for p, v in zip(c.params, f.values))
+            + f"  fit gap {f.fit_gap:.2f}  ({f.evaluations} variants, {time.perf_counter() - t0:.1f} s)",
+        )
+    # score on withheld data
+    specs = [nominal] + [fits[c.effect].spec for c in cands]
+    vgaps, vper = _score(specs, val_preps, "val", rig)
+    fgaps_nom, _ = _score([nominal], fit_preps, "fit", rig)
+    gap_before = float(vgaps[0])
+    floor_val = _pooled([p.floor["residuals"][:, p.val_idx] for p in val_preps])
+    floor_fit = _pooled([p.floor["residuals"][:, p.fit_idx] for p in fit_preps])
+    val_res = {"nominal": [r[0] for r in vper if r is not None]}
+    ranking = []
+    for i, c in enumerate(cands):
+        f = fits[c.effect]
+        val_res[c.effect] = [r[i + 1] for r in vper if r is not None]
+        ranking.append(
+            {
+                "effect": c.effect,
+                "gap_after": round(float(vgaps[i + 1]), 4),
+                "params": {p.name: float(v) for p, v in zip(c.params, f.values)},
+                "param_sigma": {p.name: s for p, s in zip(c.params, f.sigma)},
+                "units": {p.name: p.unit for p in c.params},
+                "fit_gap": round(f.fit_gap, 4),
+                "share_closed": _share(gap_before, float(vgaps[i + 1]), floor_val),
+            }
+        )
+    ranking.sort(key=lambda d: d["gap_after"])
+    best = ranking[0]
+    # the best two together
+    combo = None
+    combo_spec = None
+    if len(ranking) >= 2:
+        a, b = fits[ranking[0]["effect"]], fits[ranking[1]["effect"]]
+        if not (a.candidate.family == "hub" and b.candidate.family == "hub" and "hub_stiction" not in (a.candidate.effect, b.candidate.effect)):
+            cs = b.candidate.spec(a.spec, b.values)
+            g, _ = _score([cs], val_preps, "val", rig)
+            combo = {
+                "effects": [a.candidate.effect, b.candidate.effect],
+                "gap_after": round(float(g[0]), 4),
+                "beats_best": bool(g[0] < 0.95 * best["gap_after"]),
+            }
+            combo_spec = cs
+    excess = gap_before / floor_val if floor_val > 0 else float("inf")
+    share = _share(gap_before, best["gap_after"], floor_val)
+    if gap_before <= NONE_MARGIN * floor_val:
+        effect, reason = "none", f"the nominal gap {gap_before:.2f} is within {NONE_MARGIN:.2f} x the floor {floor_val:.2f}"
+    elif share is not None and share >= MIN_SHARE:
+        effect = best["effect"]
+        reason = f"{effect} closes {share:.0%} of the above-floor gap (runner-up {ranking[1]['effect']} {ranking[1]['gap_after']:.2f})"
+    elif gap_before <= UNEXPLAINED_MIN * floor_val:
+        effect = "none"
+        reason = (
+            f"no candidate closes {MIN_SHARE:.0%} of the small excess over the floor (nominal gap {gap_before:.2f}, "
+            f"within {UNEXPLAINED_MIN:.1f} x the floor {floor_val:.2f}); best {best['effect']} closes {0 if share is None else share:.0%}"
+        )
+    else:
+        effect = "unexplained"
+        reason = f"the best candidate ({best['effect']}) closes only {0 if share is None else share:.0%} of the above-floor gap"
+    gap_after = gap_before if effect in ("none", "unexplained") else best["gap_after"]
+    winner_spec = fits[effect].spec if effect in fits else None
+    verdict = {
+        "effect": effect,
+        "gap_before": round(gap_before, 4),
+        "gap_after": round(gap_after, 4),
+        "floor": round(floor_val, 4),
+        "shrink": round(1.0 - gap_after / gap_before, 4) if gap_before > 0 else 0.0,
+        "share_closed": _share(gap_before, gap_after, floor_val),
+        "excess_over_floor": round(excess, 4),
+        "params": best["params"] if effect == best["effect"] else {},
+        "param_sigma": best["param_sigma"] if effect == best["effect"] else {},
+        "reason": reason,
+        "measured_on": [p.rec.source + ("" if p.role == "validate" else " (withheld segments)") for p in val_preps],
+    }
+    if combo is not None:
+        verdict["best_two"] = combo
+    doc = {
+        "verdict": verdict,
+        "ranking": ranking,
+        "localization": _localization(preps, rig, fits.get(effect)),
+        "metric": {
+            "name": "pooled normalized multi-step-ahead prediction RMS",
+            "definition": "sqrt(sum over valid (channel, sample) of ((reading - prediction) / sigma_channel)^2 / count); "
+            "predictions re-anchored to a Kalman estimate every horizon_s; sigma_channel = datasheet noise and quantisation RMS",
+            "horizon_s": horizon,
+            "sigma": dict(zip(CHANNELS, [float(s) for s in _sig(rig)])),
+            "floor_fit": round(floor_fit, 4),
+            "gap_before_fit": round(float(fgaps_nom[0]), 4),
+        },
+        "bags": [
+            {"source": p.rec.source, "role": p.role, "duration_s": round(p.rec.duration, 3), "segments": p.seg.S,
+             "psd_in_range": round(float(p.rec.psd_valid.mean()), 4)}
+            for p in preps
+        ],
+        "elapsed_s": round(time.perf_counter() - t_start, 2),
+    }
+    _log(progress, f"verdict: {effect} ({reason}); gap {gap_before:.2f} -> {gap_after:.2f}, floor {floor_val:.2f}")
+    return Diagnosis(doc, preps, fits, winner_spec, combo_spec if combo and combo["beats_best"] else None, rig, val_res)
+
+
+def _sig(rig):
+    from .estimator import channel_sigmas
+
+    return channel_sigmas(rig)
+
+
+def _share(before: float, after: float, floor: float):
+    den = before - floor
+    if den <= 0:
+        return None
+    return round(float((before - after) / den), 4)
+
+
+def _localization(preps: list[Prepared], rig: Rig, winner: Fit | None) -> dict:
+    by_channel = []
+    by_window = []
+    by_mode = []
+    for p in preps:
+        gc = gap_by_channel(p.nominal_res)
+        fc = p.scale
+        ss = np.sqrt(np.nanmean((p.rec.encoder - p.free_nominal[:, 0]) ** 2)) / (_sig(rig)[0] * p.scale[0])
+        by_channel.append(
+            {
+                "bag": p.rec.source,
+                "channels": {
+                    c: {"gap": None if not np.isfinite(g) else round(float(g), 4), "floor_sigma": round(float(f), 4)}
+                    for c, g, f in zip(CHANNELS, gc, fc)
+                },
+                "free_run_encoder_gap": round(float(ss), 2),
+            }
+        )
+        for s, a in enumerate(p.seg.starts):
+            r = p.nominal_res[s]
+            g = gap_by_channel(r[None])
+            ok = np.isfinite(r)
+            by_window.append(
+                {
+                    "bag": p.rec.source,
+                    "t0": round(float(p.rec.t[a]), 3),
+                    "t1": round(float(p.rec.t[a] + p.seg.N * p.rec.dt), 3),
+                    "regime": p.regimes[s],
+                    "gap": round(float(math.sqrt(np.where(ok, r * r, 0).sum() / max(ok.sum(), 1))), 4),
+                    "by_channel": {c: (None if not np.isfinite(x) else round(float(x), 3)) for c, x in zip(CHANNELS, g)},
+                    "role": "fit" if s in set(p.fit_idx.tolist()) else "withheld",
+                }
+            )
+        names = ["nominal"] + ([winner.candidate.effect] if winner is not None else [])
+        specs = [nominal_spec(rig)] + ([winner.spec] if winner is not None else [])
+        wins = _windows_modes(p, predict(specs, p.rec, p.est, p.seg), names)
+        by_mode.append({"bag": p.rec.source, "models": names, "summary": _mode_summary(wins, names), "windows": wins})
+    # regime summary pooled over bags
+    regimes = {}
+    for w in by_window:
+        regimes.setdefault(w["regime"], []).append(w["gap"])
+    return {
+        "by_channel": by_channel,
+        "by_time_window": by_window,
+        "by_regime": {k: {"windows": len(v), "median_gap": round(float(np.median(v)), 4)} for k, v in regimes.items()},
+        "by_mode_frequency": by_mode,
+        "nominal_modes_hz": _nominal_modes(rig),
+    }
+
+
+def _nominal_modes(rig: Rig) -> dict:
+    from .model import hub_beam_model
+
+    m = hub_beam_model(rig, 2)
+    return {
+        "hub_free": [round(x.hz, 4) for x in m.modes("free") if x.turns_hub],
+        "hub_stuck": [round(x.hz, 4) for x in m.modes("clamped")][::2],
+    }

@@ -1,0 +1,268 @@
+"""The sim-to-real diagnosis (layer 5): data layer, physics of the candidates, metric, verdicts.
+
+Short recordings (8-12 s at 1 kHz) keep the suite fast; the full-size
+benchmark is ``bench/gap_benchmark.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hubbeam_ros.cli import main
+from hubbeam_ros.gap import diagnose, load_model, recording_from_bag, recording_from_outputs, save_model, write_bag
+from hubbeam_ros.gap.benchmark import draw_case, excitation
+from hubbeam_ros.gap.errors import NoExcitationError, TooShortError
+from hubbeam_ros.gap.model import hub_beam_model, nominal_spec
+from hubbeam_ros.gap.modes import modal_estimate
+from hubbeam_ros.gap.predict import Segments, free_run
+from hubbeam_ros.rig import HubBeamPlant, SpringStiction, load_rig, load_rig_dict, simulate, standin_from_settings, with_overrides
+from hubbeam_ros.runtime import messages as M
+from hubbeam_ros.runtime.bag import BagWriter
+from hubbeam_ros.runtime.errors import TopicNotFoundError, TopicTypeError
+
+RIG = load_rig()
+
+
+def _pulses(n: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    v = np.zeros(n)
+    k, s = 300, 1.0
+    while k < n - 1500:
+        d = int(rng.uniform(80, 250))
+        v[k : k + d] = s * rng.uniform(1.5, 3.5)
+        s = -s
+        k += d + int(rng.uniform(1800, 2600))
+    return v
+
+
+def _record(settings: dict, v: np.ndarray, seed: int, rig_over: dict | None = None, theta0: float = 0.0):
+    rig_true = load_rig(with_overrides(load_rig_dict(), rig_over)) if rig_over else RIG
+    out = simulate(standin_from_settings(rig_true, settings), v, RIG.dt, hub_angle=theta0)
+    return recording_from_outputs(RIG, out, v, np.random.default_rng(seed), source=f"test-{seed}")
+
+
+# -- data layer --------------------------------------------------------------------
+def test_bag_round_trip_mcap_and_sqlite3(tmp_path):
+    """A recording written as a bag reads back sample for sample (both storages); truth is not needed."""
+    v = _pulses(4000)
+    rec = _record({"friction": {"law": "nominal"}}, v, 1)
+    for storage in ("mcap", "sqlite3"):
+        p = write_bag(rec, tmp_path / storage, storage=storage)
+        back = recording_from_bag(p)
+        assert back.n == rec.n
+        np.testing.assert_allclose(back.voltage, rec.voltage)
+        np.testing.assert_allclose(back.encoder, rec.encoder)
+        np.testing.assert_allclose(back.strain_a, rec.strain_a)
+        assert (back.psd_valid == rec.psd_valid).all()
+        np.testing.assert_allclose(back.psd_x[rec.psd_valid], rec.psd_x[rec.psd_valid])
+        assert back.meta["storage"] == storage
+
+
+def _bag_without(tmp_path, missing: str, n: int = 4000, wrong_type: bool = False):
+    path = tmp_path / f"no_{missing.replace('/', '_')}"
+    with BagWriter(path) as bag:
+        topics = {"encoder": M.JOINT_STATE, "strain": M.STRAIN_GAUGES, "psd": M.PSD_SPOT, "motor/cmd": M.MOTOR_COMMAND}
+        for rel, typ in topics.items():
+            if rel == missing and not wrong_type:
+                continue
+            bag.add_topic(f"/hubbeam/{rel}", M.STRAIN_GAUGES if (rel == missing and wrong_type) else typ)
+        for k in range(n):
+            s = 1_000_000_000 + k * 1_000_000
+            for rel in topics:
+                if rel == missing:
+                    if wrong_type:
+                        bag.write(f"/hubbeam/{rel}", M.strain_gauges(s, 0.0, 0.0), s)
+                    continue
+                msg = {
+                    "encoder": lambda: M.joint_state(s, 0.0),
+                    "strain": lambda: M.strain_gauges(s, 0.0, 0.0),
+                    "psd": lambda: M.psd_spot(s, float("nan"), float("nan"), False),
+                    "motor/cmd": lambda: M.motor_command(s, 1.0 if k % 1000 < 100 else 0.0),
+                }[rel]()
+                bag.write(f"/hubbeam/{rel}", msg, s)
+    return path
+
+
+def test_missing_topic_is_named_and_exits_2(tmp_path, capsys):
+    """A bag lacking /hubbeam/psd: typed error naming it; the CLI exits 2 without a traceback."""
+    p = _bag_without(tmp_path, "psd")
+    with pytest.raises(TopicNotFoundError, match="/hubbeam/psd"):
+        recording_from_bag(p)
+    assert main(["diagnose", str(p), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "/hubbeam/psd" in err and "Traceback" not in err
+
+
+def test_wrong_type_too_short_and_no_excitation(tmp_path, capsys):
+    p = _bag_without(tmp_path, "motor/cmd", wrong_type=True)
+    with pytest.raises(TopicTypeError, match="expected hubbeam_msgs/msg/MotorCommand"):
+        recording_from_bag(p)
+    short = _bag_without(tmp_path / "s", "none", n=1500)
+    with pytest.raises(TooShortError, match="too short"):
+        recording_from_bag(short)
+    assert main(["diagnose", str(short), "--quiet"]) == 2
+    assert "too short" in capsys.readouterr().err
+    rec = _record({"friction": {"law": "nominal"}}, np.zeros(5000), 2)
+    with pytest.raises(NoExcitationError, match="no excitation"):
+        rec.check()
+
+
+# -- candidate physics -------------------------------------------------------------
+def test_command_transforms():
+    """Dead band, fractional delay (impulse-preserving) and gain act on the command array."""
+    spec = nominal_spec(RIG)
+    u = np.zeros(20)
+    u[5:] = 2.0
+    d = spec.with_(delay=2.5e-3).motor_voltage(u, 1e-3)
+    # a step delayed by 2.5 samples: half of it in sample 7, all of it from sample 8
+    np.testing.assert_allclose(d[:7], 0.0)
+    assert d[7] == pytest.approx(1.0) and d[8] == pytest.approx(2.0)
+    assert d.sum() == pytest.approx(u.sum() - 2.5 * 2.0)
+    z = spec.with_(deadzone=0.5, gain=1.1).motor_voltage(np.array([0.3, -0.3, 1.0, -2.0]), 1e-3)
+    np.testing.assert_allclose(z, [0.0, 0.0, 0.55, -1.65])
+
+
+def test_stick_slip_prediction_follows_the_exact_hybrid_plant():
+    """The batched stick-slip simulation (events at the sample grid) follows the rig's exact
+    event-located SpringStiction plant: same stopping angle to a few percent of the slew, and
+    the stuck beam rings at the clamped 1.0 Hz. Tolerance: one step of event timing."""
+    J = hub_beam_model(RIG).J_total
+    f = SpringStiction.from_rig(RIG, J, k_p=6000.0, breakaway=0.065)
+    spec = nominal_spec(RIG).with_(friction=f)
+    v = np.zeros(8000)
+    v[200:400] = 3.0
+    plant = HubBeamPlant(RIG, friction=f)
+    exact = simulate(plant, v, RIG.dt, hub_angle=0.0)
+    rec = recording_from_outputs(RIG, exact, v, None)
+    y = free_run(spec, rec, np.zeros(10))
+    slew = exact["hub_angle"].max()
+    assert abs(y[-1, 0] - exact["hub_angle"][-1]) < 0.03 * slew
+    modes = modal_estimate(0.5 * (y[4000:, 1] + y[4000:, 2]), RIG.dt)
+    assert min(abs(m["hz"] - 1.0) for m in modes) < 0.03
+
+
+def test_modal_estimate_recovers_frequency_and_damping():
+    """A 1.0 Hz, 1 % damped plus a 6.78 Hz, 1.5 % damped decay: both recovered within 1 % in
+    frequency and 20 % in damping (4 s window, decimated to 100 Hz)."""
+    t = np.arange(4000) * 1e-3
+    y = 1e-5 * np.exp(-0.01 * 2 * np.pi * t) * np.cos(2 * np.pi * 1.0 * t) + 3e-6 * np.exp(-0.015 * 2 * np.pi * 6.78 * t) * np.sin(2 * np.pi * 6.78 * t)
+    m = modal_estimate(y, 1e-3)
+    assert [round(x["hz"], 2) for x in m] == [1.0, 6.78]
+    assert m[0]["damping"] == pytest.approx(0.01, rel=0.2) and m[1]["damping"] == pytest.approx(0.015, rel=0.2)
+
+
+# -- metric and verdicts -----------------------------------------------------------
+def test_datasheet_rig_scores_at_the_floor_and_is_none():
+    """The stand-in without hidden effect (5 modes, exact line of sight, sliding friction) sits at
+    the floor (gap about 1: within 25 %), so the verdict is none."""
+    v = _pulses(9000, 3)
+    fit = _record({"friction": {"law": "nominal"}}, v, 4)
+    val = _record({"friction": {"law": "nominal"}}, _pulses(9000, 5), 6)
+    d = diagnose(fit, [val], effects=("motor_gain", "coulomb_friction", "strain_gain"))
+    v = d.doc["verdict"]
+    assert v["effect"] == "none"
+    assert 0.6 < v["gap_before"] < 1.25
+
+
+@pytest.mark.parametrize(
+    "label,rig_over,settings,effects,key,truth,tol",
+    [
+        ("motor_gain", None, {"effects": {"motor_gain": 1.15}}, ("motor_gain", "coulomb_friction", "viscous_friction", "actuator_deadzone"), "gain", 1.15, 0.02),
+        ("strain_gain", None, {"effects": {"strain_gain": 0.93}}, ("strain_gain", "motor_gain", "modal_damping"), "strain_gain", 0.93, 0.02),
+        ("tip_mass", {"beam.point_mass": 0.036}, {}, ("tip_mass", "modal_damping", "strain_gain"), "point_mass", 0.036, 0.003),
+        ("hub_stiction", None, {"friction": {"law": "lugre", "breakaway_ratio": 1.3, "presliding": 1e-5}}, ("hub_stiction", "coulomb_friction", "motor_gain"), "breakaway_ratio", 1.3, 0.15),
+    ],
+)
+def test_each_family_is_found_and_shrinks(label, rig_over, settings, effects, key, truth, tol):
+    """One case per effect family (drive, sensor, beam, hub): the hidden effect ranks first on the
+    withheld bag, its parameter comes back within tolerance, and the gap shrinks by more than 70 %."""
+    st = {"friction": {"law": "nominal"}, **settings}
+    fit = _record(st, _pulses(10000, 7), 8, rig_over)
+    val = _record(st, _pulses(10000, 9), 10, rig_over)
+    d = diagnose(fit, [val], effects=effects)
+    v = d.doc["verdict"]
+    assert v["effect"] == label, d.doc["ranking"]
+    assert v["params"][key] == pytest.approx(truth, abs=tol)
+    assert v["shrink"] > 0.7
+
+
+def test_json_report_and_model_file(tmp_path):
+    """diagnose through the CLI on real bags: the contract's JSON keys, a Markdown report with PNGs,
+    and a model file that loads back with the fitted parameter."""
+    st = {"friction": {"law": "nominal"}, "effects": {"deadzone": 0.3}}
+    fit = write_bag(_record(st, _pulses(9000, 11), 12), tmp_path / "fit")
+    val = write_bag(_record(st, _pulses(9000, 13), 14), tmp_path / "val", storage="sqlite3")
+    js, rep, mod = tmp_path / "d.json", tmp_path / "rep", tmp_path / "model.yaml"
+    assert main(["diagnose", str(fit), "--validate", str(val), "--json", str(js), "--report", str(rep), "--save-model", str(mod), "--quiet"]) == 0
+    doc = json.loads(js.read_text())
+    for k in ("effect", "gap_before", "gap_after"):
+        assert k in doc["verdict"]
+    assert doc["verdict"]["effect"] == "actuator_deadzone"
+    assert len(doc["ranking"]) == 10 and all({"effect", "gap_after", "params"} <= set(r) for r in doc["ranking"])
+    assert [r["gap_after"] for r in doc["ranking"]] == sorted(r["gap_after"] for r in doc["ranking"])
+    loc = doc["localization"]
+    assert {"by_channel", "by_time_window", "by_mode_frequency"} <= set(loc)
+    assert {"encoder", "strain_a", "strain_b", "psd"} == set(loc["by_channel"][0]["channels"])
+    assert all(w["regime"] in ("hub slewing", "settling", "hub at rest") for w in loc["by_time_window"])
+    assert (rep / "report.md").is_file() and (rep / "ranking.png").is_file() and (rep / "bag0_modes.png").is_file()
+    spec = load_model(mod)
+    assert spec.deadzone == pytest.approx(0.3, abs=0.05)
+
+
+def test_benchmark_cases_are_reproducible_and_cover_the_vocabulary():
+    from hubbeam_ros.gap.benchmark import CLASSES
+    from hubbeam_ros.gap.candidates import VOCABULARY
+
+    assert set(CLASSES) == set(VOCABULARY) - {"unexplained"}
+    assert draw_case("motor_gain", 3) == draw_case("motor_gain", 3)
+    g = draw_case("motor_gain", 3)[1]["effects"]["motor_gain"]
+    assert 0.8 <= g <= 0.92 or 1.08 <= g <= 1.2
+    v, th0 = excitation("sweeps", 1)
+    assert np.abs(v).max() < 0.02 and abs(th0) < 3e-4  # millivolt sweeps, spot starts on the PSD
+
+
+def test_an_effect_outside_the_library_is_unexplained():
+    """Stiffer beams (E + 30 %: every beam mode 14 % higher) are no effect of the vocabulary: the
+    nominal gap is far above the floor and the closest candidates (tip mass, damping) close well
+    under 60 % of it, so the verdict is unexplained and the gap is left as it was."""
+    st = {"friction": {"law": "nominal"}}
+    over = {"beam.youngs_modulus": RIG.E * 1.3}
+    fit = _record(st, _pulses(10000, 15), 16, over)
+    val = _record(st, _pulses(10000, 17), 18, over)
+    d = diagnose(fit, [val], effects=("tip_mass", "modal_damping", "strain_gain", "motor_gain"))
+    v = d.doc["verdict"]
+    assert v["gap_before"] > 3.0
+    assert v["effect"] == "unexplained", d.doc["ranking"]
+    assert v["gap_after"] == v["gap_before"]
+
+
+def test_one_bag_is_split_into_fit_and_withheld_windows():
+    """Without --validate, every third 2 s window is withheld: the shrink is measured there only."""
+    st = {"friction": {"law": "nominal"}, "effects": {"motor_gain": 0.85}}
+    rec = _record(st, _pulses(12500, 19), 20)
+    d = diagnose(rec, (), effects=("motor_gain", "coulomb_friction"))
+    p = d.preps[0]
+    assert set(p.val_idx.tolist()) == {i for i in range(p.seg.S) if i % 3 == 2}
+    assert not set(p.val_idx.tolist()) & set(p.fit_idx.tolist())
+    assert d.doc["verdict"]["effect"] == "motor_gain"
+    assert "withheld" in d.doc["verdict"]["measured_on"][0]
+    with pytest.raises(TooShortError, match="withhold"):
+        diagnose(rec.slice(0, 4500), ())
+
+
+def test_saved_model_builds_a_plant(tmp_path):
+    """The --save-model document feeds the rig layer directly: friction_from_spec and the plant's effects."""
+    from hubbeam_ros.gap.model_file import model_document
+    from hubbeam_ros.rig import friction_from_spec
+
+    J = hub_beam_model(RIG).J_total
+    spec = nominal_spec(RIG).with_(friction=SpringStiction.from_rig(RIG, J, k_p=5000.0, breakaway=0.07), psd_scale=1 / math.cos(0.1))
+    doc = model_document(spec, {"effect": "hub_stiction", "params": {}, "param_sigma": {}})
+    f = friction_from_spec(doc["friction"], RIG, J)
+    assert isinstance(f, SpringStiction) and f.k_p == pytest.approx(5000.0) and f.c_p == pytest.approx(spec.friction.c_p)
+    HubBeamPlant(RIG, friction=f, effects=doc["effects"])
+    assert doc["effects"]["psd_tilt"] == pytest.approx(0.1)
