@@ -47,10 +47,11 @@
     # free-hub LQG (nominal model, friction slope coulomb / tanh_velocity)
     free_spot_tol: 1.0e-4         # m
     free_volt_tol: 0.03           # V
-    free_integral_hz: 0.35        # Hz
+    free_integral_hz: 0.15        # Hz
     free_rolloff_hz: 2.0          # Hz
     free_rolloff_order: 2
-    free_input_noise: 3.0e-4      # V per sample
+    free_input_noise: 5.0e-6      # V per sample: a slow estimator (0.3 Hz), a single crossover near 0.27 Hz;
+                                  # faster ones left |L| > 1 at 3-5 Hz and relied on the 6.9 Hz mode's phase
     free_volt_limit: 2.0          # V
     # fall-back
     slip_counts: 2                # encoder counts

@@ -10,6 +10,7 @@ range and against the stand-in whose hub never sticks. They are scored on the
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import numpy as np
@@ -20,6 +21,8 @@ from hubbeam_ros.control.fine import (
     MODES, PARAMS, FineController, FineControllerError, design_free, design_hold, slip_table, symmetric_spot_model,
 )
 from hubbeam_ros.parameters import node_defaults
+from hubbeam_ros.rig.model import LinearModel
+from hubbeam_ros.rig.params import load_rig_dict, with_overrides
 from hubbeam_ros.rig import (
     Dac, Encoder, HubBeamModel, Psd, load_rig, make_no_stiction_standin, simulate, standin_from_settings,
 )
@@ -133,6 +136,68 @@ def test_free_lqg_closed_loop_is_stable_with_the_unmodelled_modes():
     # the line of sight's non-minimum-phase zeros at 1.37 Hz cap the bandwidth)
     hz = np.abs(np.log(d.regulator_poles.astype(complex))) / RIG.dt / (2 * math.pi)
     assert hz.min() == pytest.approx(P["free_integral_hz"], rel=0.2)
+
+
+def _ritz_free_model(rig_dict: dict) -> LinearModel:
+    """The linear model (friction slope coulomb/tanh_velocity at rest) of examples/rayleigh_ritz_plant.
+
+    An independent plant: the hub plus ONE Rayleigh-Ritz mode per beam (static cantilever
+    shape), so no 6.9 Hz hub-turning mode, its own line-of-sight gain per modal deflection,
+    built here from that plug-in's own M, K, C matrices and its output equation.
+    """
+    from examples.rayleigh_ritz_plant import make_plant
+
+    pl = make_plant(rig_dict, 0)
+    C = pl.C.copy()
+    C[0, 0] += pl.fc / pl.vt
+    Mi = np.linalg.inv(pl.M)
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-Mi @ pl.K, -Mi @ C]])
+    B = np.vstack([np.zeros((2, 2)), Mi @ np.array([[pl.gain, 1.0], [0.0, 0.0]])])
+    Cy = np.zeros((4, 4))
+    Cy[0, 0] = 1.0
+    Cy[1, 1] = Cy[2, 1] = pl.strain_per_q
+    Cy[3, 0] = pl.D
+    Cy[3, 1] = pl.psi_d + (pl.D - pl.r - pl.xd) * pl.dpsi_d
+    return LinearModel(A, B, Cy, np.zeros((4, 2)), "free", 2)
+
+
+def _free_plants() -> dict:
+    rd = load_rig_dict()
+    slope = lambda r: r.coulomb / r.tanh_velocity
+    out = {"ritz": _ritz_free_model(rd), "5-mode": HubBeamModel(RIG, 5).linear("free", friction_slope=slope(RIG))}
+    for key, f in (("beam.youngs_modulus", 1.1), ("beam.youngs_modulus", 0.9), ("beam.point_mass", 1.2), ("beam.point_mass", 0.8)):
+        sec, name = key.split(".")
+        r = load_rig(with_overrides(rd, {key: rd[sec][name] * f}))
+        out[f"{name} x{f}"] = HubBeamModel(r, 5).linear("free", friction_slope=slope(r))
+    return out
+
+
+@pytest.mark.parametrize("name", ["ritz", "5-mode", "youngs_modulus x1.1", "youngs_modulus x0.9", "point_mass x1.2", "point_mass x0.8"])
+def test_free_lqg_is_robust_to_the_plant_model(name):
+    # Physical check: the free-hub LQG, designed on the nominal 2-mode model, must not lean on
+    # modes it may not have. Around a one-mode Rayleigh-Ritz plant (no 6.9 Hz hub-turning mode,
+    # line-of-sight gain a few % off), and the 5-mode stand-in with +/-10 % beam stiffness or
+    # +/-20 % tip mass, the loop is stable, crosses unit gain once, slowly (below the line of
+    # sight's non-minimum-phase zeros at 1.37 Hz), stays well below unit gain through the
+    # 1.4-7 Hz beam band, and keeps a disk margin min|1 + L| >= 0.5 (gain margin >= 6 dB,
+    # phase margin >= 29 deg). The old design (fast estimator) had |L| ~ 1.3 at 3.9 Hz, was
+    # stable only through the 6.9 Hz mode's phase, oscillated at 3.8 Hz on the Ritz plant and
+    # went unstable at +/-10 % stiffness.
+    d = design_free(RIG, P)
+    lm = _free_plants()[name]
+    # closed loop: every controllable pole inside the unit circle (the stand-in's antisymmetric
+    # 1 Hz beam mode is not driven by the motor and keeps its own 1 % damping: |z| = 0.99994)
+    assert np.max(np.abs(d.closed_loop_poles(lm))) < 0.99999
+    hz = np.logspace(-2, math.log10(50.0), 1500)
+    L = d.loop_response(lm, hz)
+    mag = np.abs(L)
+    cross = hz[:-1][np.diff(np.sign(mag - 1.0)) != 0]
+    assert len(cross) == 1 and 0.1 < cross[0] < 0.5, cross
+    assert np.max(mag[(hz > 1.4) & (hz < 7.5)]) < 0.5
+    assert np.min(np.abs(1.0 + L)) >= 0.5
+    # phase margin at the crossover
+    i = int(np.argmin(np.abs(mag - 1.0)))
+    assert 180.0 - abs(math.degrees(cmath.phase(L[i]))) > 35.0
 
 
 def test_hold_clamp_is_below_the_sliding_friction():

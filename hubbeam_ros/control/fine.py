@@ -61,6 +61,15 @@ Modes (:attr:`FineController.mode`)
     A rig that does not stick: a slow LQG (integral action, roll-off on the
     command, slow Kalman filter) on the nominal free-hub model with the
     nominal friction law's low-speed slope ``coulomb / tanh_velocity``.
+    The estimator is slow (``free_input_noise``): the loop then has a single
+    crossover near 0.27 Hz and stays below unit gain through the 1.4 to 7 Hz
+    band, with a disk margin ``min |1 + L|`` of about 0.6 (gain margin
+    > 7.5 dB, phase margin 45 deg) on the 2- and 5-mode models, on a
+    one-mode Rayleigh-Ritz plant, and with +/-10 % beam stiffness or
+    +/-20 % tip mass (:meth:`LqgDesign.loop_response`). A faster estimator
+    (2.7 Hz) gave |L| > 1 at 3 to 5 Hz, a loop that was stable only through
+    the phase of the 6.9 Hz hub-turning mode, and oscillated at 3.8 Hz on
+    the Ritz plant and on +/-10 % stiffness.
 ``fallback``
     The spot left the PSD or the hub ran away: zero command; the supervisor
     should hand back to the coarse stage (``status()['fallback']``). If the
@@ -300,6 +309,43 @@ class LqgDesign:
         r_xi = self.dt * np.hstack([Cp, Z((1, ne + nf)), Z((1, 1))]) + np.hstack([Z((1, npl + ne + nf)), np.ones((1, 1))])
         Acl = np.vstack([r_pl, r_xp, r_xf, r_xi])
         return np.linalg.eigvals(Acl)
+
+    def loop_response(self, plant: LinearModel, hz: np.ndarray) -> np.ndarray:
+        """Loop transfer ``L(e^{j w dt})`` of this LQG around a full linear plant (voltage -> spot, ZOH).
+
+        The controller (current-estimate Kalman filter, regulator, roll-off,
+        PSD integral) as a map from the spot reading to the applied command,
+        ``u = -Kc(z) y``; ``L = Kc P`` is the loop broken at the plant input
+        (negative feedback: the closed loop's return difference is ``1 + L``).
+        ``min |1 + L|`` over frequency is the loop's disk margin: it bounds
+        the gain margin to ``[1/(1+m), 1/(1-m)]`` and the phase margin to at
+        least ``2 asin(m/2)``.
+        """
+        d = plant.dss(self.dt)
+        Ap, Bp, Cp = np.asarray(d.A), np.asarray(d.B)[:, :1], np.asarray(d.C)[3:4]
+        n, nf, ne = self.n, self.nf, self.Ae.shape[0]
+        IMC = np.eye(ne) - self.M @ self.Ce
+        Kx = np.hstack([self.K[:, :n], np.zeros((1, ne - n))])
+        Kf, Ki = self.K[:, n : n + nf], self.K[:, n + nf :]
+        N = ne + nf + 1
+        Ac, Bc, Cc = np.zeros((N, N)), np.zeros((N, 1)), np.zeros((1, N))
+        Ac[:ne, :ne] = self.Ae @ IMC
+        Ac[:ne, ne : ne + nf] = self.Be @ self.Cf
+        Bc[:ne] = self.Ae @ self.M
+        Ac[ne : ne + nf, :ne] = -self.Bf @ Kx @ IMC
+        Ac[ne : ne + nf, ne : ne + nf] = self.Af - self.Bf @ Kf
+        Ac[ne : ne + nf, N - 1 :] = -self.Bf @ Ki
+        Bc[ne : ne + nf] = -self.Bf @ Kx @ self.M
+        Ac[N - 1, N - 1] = 1.0
+        Bc[N - 1, 0] = self.dt
+        Cc[0, ne : ne + nf] = self.Cf[0]
+        out = np.empty(len(hz), dtype=complex)
+        for i, f in enumerate(np.asarray(hz, dtype=float)):
+            z = cmath.exp(2j * math.pi * f * self.dt)
+            P = (Cp @ np.linalg.solve(z * np.eye(Ap.shape[0]) - Ap, Bp)).item()
+            Kc = (Cc @ np.linalg.solve(z * np.eye(N) - Ac, Bc)).item()
+            out[i] = -Kc * P
+        return out
 
 
 def design_lqg(
