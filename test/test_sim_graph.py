@@ -87,9 +87,14 @@ def test_plugin_plant_drives_the_same_graph(tmp_path, monkeypatch):
     import sys
 
     monkeypatch.syspath_prepend(str(pathlib.Path(__file__).resolve().parents[1]))
-    res = run_sim(seed=2, duration=6.0, initial_angle=-0.2, plant="examples.rayleigh_ritz_plant:make_plant")
-    assert res.summary["plant"] == "examples.rayleigh_ritz_plant:make_plant"
-    assert res.summary["captured_at"] is not None  # the coarse stage brought its spot into the PSD range
+    res = run_sim(seed=2, duration=16.0, initial_angle=-0.2, plant="examples.rayleigh_ritz_plant:make_plant")
+    s = res.summary
+    assert s["plant"] == "examples.rayleigh_ritz_plant:make_plant"
+    # a plant with one mode per beam and no stiction: the probe finds a free hub and the
+    # free-hub LQG (robust to the missing 6.9 Hz mode) brings its spot within 50 um
+    assert s["captured_at"] is not None and s["captured_at"] < 4.0
+    assert s["in_spec_at"] is not None and s["in_spec_at"] < 12.0
+    assert s["hold_max_m"] <= RIG.fine_bound
 
 
 def test_rig_yaml_numbers_are_numbers():
