@@ -2,10 +2,10 @@
 
 Usage::
 
-    PYTHONPATH=. .venv/bin/python bench/gap_benchmark.py [--cases 33] [--seed 0] [--out DIR] [--json FILE]
+    PYTHONPATH=. .venv/bin/python bench/gap_benchmark.py [--cases 36] [--seed 0] [--labels A,B] [--out DIR] [--json FILE]
 
-Generates cases with the plant stand-in (one hidden effect each, every
-vocabulary entry but ``unexplained``, plus ``none``), writes their bags,
+Generates cases with the plant stand-in (one hidden label each, every
+vocabulary entry: the effects, ``none`` and ``unexplained``), writes their bags,
 diagnoses them blind and prints the confusion matrix, the accuracy, the
 median shrink on the validation bags and the time per case.
 """

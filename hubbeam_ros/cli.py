@@ -129,7 +129,9 @@ def _cmd_gap_benchmark(args: argparse.Namespace) -> int:
     def progress(msg: str) -> None:
         print(f"gap-benchmark: {msg}", file=sys.stderr, flush=True)
 
-    summary = run_benchmark(cases=args.cases, seed=args.seed, out=args.out, duration=args.duration, progress=progress)
+    labels = tuple(x.strip() for x in args.labels.split(",") if x.strip()) if args.labels else None
+    summary = run_benchmark(cases=args.cases, seed=args.seed, out=args.out, duration=args.duration, progress=progress,
+                            labels=labels)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(summary, indent=2))
@@ -233,7 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     dg.set_defaults(func=_cmd_diagnose)
 
     gb = sub.add_parser("gap-benchmark", help="diagnose stand-in cases with hidden effects; confusion matrix and shrink")
-    gb.add_argument("--cases", type=int, default=33, help="number of cases, cycling through the vocabulary (default 33)")
+    gb.add_argument("--cases", type=int, default=36, help="number of cases, cycling through the vocabulary (default 36: 3 each)")
+    gb.add_argument("--labels", default=None, metavar="A,B,...", help="cycle through these labels only (e.g. unexplained,none)")
     gb.add_argument("--seed", type=int, default=0, help="seed of the first case (default 0)")
     gb.add_argument("--out", default=None, metavar="DIR", help="keep the cases' bags here (default: a temporary directory)")
     gb.add_argument("--json", default=None, metavar="FILE", help="write the per-case results and the summary")

@@ -217,7 +217,7 @@ def test_benchmark_cases_are_reproducible_and_cover_the_vocabulary():
     from hubbeam_ros.gap.benchmark import CLASSES
     from hubbeam_ros.gap.candidates import VOCABULARY
 
-    assert set(CLASSES) == set(VOCABULARY) - {"unexplained"}
+    assert set(CLASSES) == set(VOCABULARY)
     assert draw_case("motor_gain", 3) == draw_case("motor_gain", 3)
     g = draw_case("motor_gain", 3)[1]["effects"]["motor_gain"]
     assert 0.8 <= g <= 0.92 or 1.08 <= g <= 1.2

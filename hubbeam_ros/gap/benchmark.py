@@ -1,7 +1,9 @@
 """``hubbeam gap-benchmark``: the diagnosis against the plant stand-in, one hidden effect per case.
 
-Each case draws one effect of the vocabulary (all but ``unexplained``, plus
-``none``) with a magnitude from a realistic range (:data:`RANGES`), builds
+Each case draws one label of the vocabulary -- an effect of the library, or
+``none`` (the datasheet rig), or ``unexplained`` (an effect outside the
+library: the beams' bending stiffness) -- with a magnitude from a realistic
+range (:data:`RANGES`), builds
 the stand-in with it (5 modes per beam, exact line of sight; the hysteretic
 LuGre law for ``hub_stiction``, the datasheet's sliding law otherwise; the
 stand-in's own effect code), runs it on three excitations -- a fit bag of
@@ -11,7 +13,8 @@ exists, else slow sweeps that keep the spot on the PSD) -- passes the
 outputs through the sensor chain, writes real rosbag2 bags through
 :mod:`hubbeam_ros.runtime.bag`, reads them back and diagnoses them without the
 label. It reports the confusion matrix, the accuracy, the median shrink on
-the validation bags of the cases with an effect, and the time per case.
+the validation bags of the cases whose effect is in the library, and the
+time per case.
 """
 
 from __future__ import annotations
@@ -36,8 +39,9 @@ from .recording import recording_from_bag, recording_from_outputs, write_bag
 
 __all__ = ["CLASSES", "RANGES", "draw_case", "excitation", "run_benchmark", "format_report"]
 
-#: Benchmark labels: every vocabulary entry except 'unexplained'.
-CLASSES = tuple(v for v in VOCABULARY if v != "unexplained")
+#: Benchmark labels: every vocabulary entry. An 'unexplained' case hides an effect that is not
+#: in the library (the beams' bending stiffness), so no candidate should close its gap.
+CLASSES = tuple(VOCABULARY)
 
 #: Magnitude ranges of the hidden effects (relative factors are drawn on either side of 1).
 RANGES = {
@@ -52,6 +56,7 @@ RANGES = {
     "strain_gain": "gauge factor U[0.9, 0.96] or U[1.04, 1.1]",
     "psd_tilt": "tilt U[8, 20] deg",
     "none": "the datasheet rig (5 modes, exact line of sight)",
+    "unexplained": "an effect outside the library: Young's modulus x U[0.75, 0.85] or x U[1.2, 1.35]",
 }
 
 
@@ -108,6 +113,10 @@ def draw_case(label: str, seed: int) -> tuple[dict, dict, dict]:
         v = math.radians(float(rng.uniform(8.0, 20.0)))
         settings["effects"]["psd_tilt"] = v
         truth = {"tilt": v}
+    elif label == "unexplained":
+        v = rig.E * _two_sided(rng, (0.75, 0.85), (1.2, 1.35))
+        over["beam.youngs_modulus"] = v
+        truth = {"youngs_modulus": v}
     elif label != "none":
         raise ValueError(f"unknown benchmark label {label!r}")
     return over, settings, truth
@@ -228,8 +237,13 @@ def run_benchmark(
     out: str | Path | None = None,
     duration: float = 30.0,
     progress: Callable[[str], None] | None = None,
+    labels: tuple[str, ...] | None = None,
 ) -> dict:
-    """Generate ``cases`` cases (labels cycling through :data:`CLASSES`), diagnose each, summarise."""
+    """Generate ``cases`` cases (labels cycling through :data:`CLASSES`, or ``labels``), diagnose each, summarise."""
+    cycle = tuple(labels) if labels else CLASSES
+    unknown = set(cycle) - set(CLASSES)
+    if unknown:
+        raise ValueError(f"unknown benchmark label(s) {', '.join(sorted(unknown))}; labels: {', '.join(CLASSES)}")
     tmp = None
     if out is None:
         tmp = tempfile.mkdtemp(prefix="hubbeam-gap-bench-")
@@ -240,7 +254,7 @@ def run_benchmark(
     rows = []
     try:
         for i in range(cases):
-            label = CLASSES[i % len(CLASSES)]
+            label = cycle[i % len(cycle)]
             cs = seed + i
             t0 = time.perf_counter()
             case = make_case_bags(label, cs, out_dir, duration)
@@ -294,8 +308,11 @@ def summarise(rows: list[dict]) -> dict:
     conf = {a: {b: 0 for b in verdicts} for a in labels}
     for r in rows:
         conf[r["label"]][r["verdict"]] += 1
-    eff = [r["shrink"] for r in rows if r["label"] != "none" and r["correct"]]
-    eff_all = [r["shrink"] for r in rows if r["label"] != "none"]
+    # the shrink is scored on the cases whose effect is in the library: 'none' has nothing to
+    # shrink, and for 'unexplained' the right answer is to add nothing (shrink 0 by design)
+    scored = [r for r in rows if r["label"] not in ("none", "unexplained")]
+    eff = [r["shrink"] for r in scored if r["correct"]]
+    eff_all = [r["shrink"] for r in scored]
     times = [r["t_diagnose_s"] for r in rows]
     cpu = [r["cpu_diagnose_s"] for r in rows]
     return {
@@ -325,7 +342,7 @@ def format_report(summary: dict) -> str:
         lines.append(f"{a:<19}" + " ".join(f"{summary['confusion'][a][c] or '.':>9}" for c in cols))
     lines.append(
         f"accuracy {summary['accuracy']:.1%} over {summary['cases']} cases; median shrink on validation bags "
-        f"(cases with an effect) {summary['median_shrink_effect_cases']:.1%}; "
+        f"(cases with a library effect) {summary['median_shrink_effect_cases']:.1%}; "
         f"time per case (diagnosis of 3 bags, read from disk) median {summary['time_per_case_s']['median']:.1f} s wall / "
         f"{summary['time_per_case_s']['cpu_median']:.1f} s CPU, max {summary['time_per_case_s']['max']:.1f} s wall / "
         f"{summary['time_per_case_s']['cpu_max']:.1f} s CPU"
