@@ -55,3 +55,23 @@ def test_urdf_is_generated_from_the_rig():
     assert float(psd[0]) == pytest.approx(rig.D)
     laser = joints["laser_mount"].find("origin").get("xyz").split()
     assert float(laser[0]) == pytest.approx(rig.x_d)
+
+
+def test_parameter_files_type_values_as_rclpy_will():
+    """rclpy types a parameter by the file's YAML value: a float parameter written as `2` (an int)
+    makes the node exit on the bench. Every float value in config/ must be a YAML float."""
+    import yaml
+
+    from hubbeam_ros.parameters import load_param_file, param_file
+
+    for n in GRAPH:
+        cls = component_class(n)
+        raw = load_param_file(param_file(n.name), n.name)
+        for spec in cls.parameters:
+            v = raw[spec.name]
+            if spec.type == "float":
+                assert isinstance(v, float), f"{n.name}.{spec.name}: write {v!r} as a float (e.g. {float(v)!r})"
+            elif spec.type == "int":
+                assert isinstance(v, int) and not isinstance(v, bool), f"{n.name}.{spec.name}: {v!r} is not an int"
+            elif spec.type == "float_array":
+                assert all(isinstance(x, float) for x in v), f"{n.name}.{spec.name}: {v!r} needs float elements"
