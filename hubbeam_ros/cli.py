@@ -256,7 +256,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as e:  # typed project errors carry their own advice
         from .plugins import PluginError
         from .rig.params import RigConfigError
-        from .runtime.errors import HubbeamError
+        from .errors import HubbeamError
 
         if isinstance(e, (RigConfigError, HubbeamError, PluginError, FileNotFoundError, FileExistsError, ValueError)):
             print(f"hubbeam {args.command}: error: {e}", file=sys.stderr)

@@ -22,8 +22,8 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from hubbeam_ros.runtime import bag as B
 from hubbeam_ros.runtime import cdr as C
-from hubbeam_ros.runtime import messages as M
-from hubbeam_ros.runtime.errors import (
+from hubbeam_ros.nodes import messages as M
+from hubbeam_ros.errors import (
     BagError,
     BagExistsError,
     BagNotFoundError,

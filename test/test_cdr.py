@@ -14,7 +14,7 @@ import pytest
 from rosbags.interfaces import Nodetype
 
 from hubbeam_ros.runtime import cdr as C
-from hubbeam_ros.runtime import messages as M
+from hubbeam_ros.nodes import messages as M
 
 _INTS = {"byte": (-128, 127), "char": (0, 255), "int8": (-128, 127), "uint8": (0, 255), "int16": (-2**15, 2**15 - 1),
          "uint16": (0, 2**16 - 1), "int32": (-2**31, 2**31 - 1), "uint32": (0, 2**32 - 1),

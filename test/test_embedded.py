@@ -13,7 +13,7 @@ from hubbeam_ros.nodes.strain_driver import StrainDriver
 from hubbeam_ros.parameters import ParameterError
 from hubbeam_ros.plugins import PluginError
 from hubbeam_ros.runtime.embedded import EmbeddedRuntime, GraphError
-from hubbeam_ros.runtime.messages import MOTOR_COMMAND, motor_command
+from hubbeam_ros.nodes.messages import MOTOR_COMMAND, motor_command
 
 MS = 1_000_000
 

@@ -20,9 +20,9 @@ from hubbeam_ros.gap.model import hub_beam_model, nominal_spec
 from hubbeam_ros.gap.modes import modal_estimate
 from hubbeam_ros.gap.predict import Segments, free_run
 from hubbeam_ros.rig import HubBeamPlant, SpringStiction, load_rig, load_rig_dict, simulate, standin_from_settings, with_overrides
-from hubbeam_ros.runtime import messages as M
+from hubbeam_ros.nodes import messages as M
 from hubbeam_ros.runtime.bag import BagWriter
-from hubbeam_ros.runtime.errors import TopicNotFoundError, TopicTypeError
+from hubbeam_ros.errors import TopicNotFoundError, TopicTypeError
 
 RIG = load_rig()
 
@@ -266,3 +266,23 @@ def test_saved_model_builds_a_plant(tmp_path):
     assert isinstance(f, SpringStiction) and f.k_p == pytest.approx(5000.0) and f.c_p == pytest.approx(spec.friction.c_p)
     HubBeamPlant(RIG, friction=f, effects=doc["effects"])
     assert doc["effects"]["psd_tilt"] == pytest.approx(0.1)
+
+
+def test_segment_robust_objective_is_not_pulled_by_one_bad_segment():
+    from hubbeam_ros.gap.candidates import candidates
+    from hubbeam_ros.gap.diagnosis import _segment_robust
+
+    # two variants on four segments: A fits three segments well and one very badly, B is
+    # mediocre everywhere; pooled mean square prefers B, the per-segment likelihood prefers A
+    r = np.ones((2, 4, 50, 4))
+    r[0, :3] *= 0.5
+    r[0, 3] *= 6.0
+    r[1] *= 2.0
+    pooled = np.sqrt(np.mean(r**2, axis=(1, 2, 3)))
+    robust = _segment_robust([r, None])
+    assert pooled[0] > pooled[1] and robust[0] < robust[1]
+    # a constant residual scale gives the pooled gap back
+    assert _segment_robust([np.full((1, 3, 10, 4), 1.7)])[0] == pytest.approx(1.7)
+    # only the sliding-friction levels are fitted on it
+    robust_effects = {c.effect for c in candidates(nominal_spec(RIG)) if c.robust}
+    assert robust_effects == {"coulomb_friction", "viscous_friction"}

@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
 from hubbeam_ros.runtime import bag as B
-from hubbeam_ros.runtime import messages as M
+from hubbeam_ros.nodes import messages as M
 from test_bag import _write_run
 
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hubbeam_ros.runtime import messages as M
-from hubbeam_ros.runtime.errors import HubbeamError, InterfaceError, MsgDefsNotFoundError
+from hubbeam_ros.nodes import messages as M
+from hubbeam_ros.errors import HubbeamError, InterfaceError, MsgDefsNotFoundError
 
 ROOT = Path(__file__).resolve().parents[1]
 MSG_DEFS = ROOT / "msg_defs"

@@ -31,7 +31,7 @@ from hubbeam_ros import launch_support
 from hubbeam_ros.nodes.base import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR
 from hubbeam_ros.nodes.graph import GRAPH, component_class
 from hubbeam_ros.parameters import load_param_file
-from hubbeam_ros.runtime import messages as M
+from hubbeam_ros.nodes import messages as M
 from hubbeam_ros.runtime import rclpy_binding as rb
 
 if fr.FAKE is None:  # pragma: no cover - the record lives in ../shared

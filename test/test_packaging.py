@@ -326,7 +326,7 @@ def test_colcon_install_space_runs_without_the_source_tree(colcon_install, tmp_p
     env = dict(os.environ, PYTHONPATH=str(site))
     env.pop("HUBBEAM_MSG_DEFS", None)
     probe = subprocess.run(
-        [sys.executable, "-c", "import hubbeam_ros; from hubbeam_ros.runtime.messages import msg_defs_dir; "
+        [sys.executable, "-c", "import hubbeam_ros; from hubbeam_ros.nodes.messages import msg_defs_dir; "
          "print(hubbeam_ros.__file__); print(msg_defs_dir())"],
         cwd=tmp_path, env=env, capture_output=True, text=True,
     )

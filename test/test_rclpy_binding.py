@@ -506,7 +506,7 @@ def test_unknown_qos_name_is_an_error(fake_rclpy):
 
 
 def test_default_typestore_carries_the_hubbeam_messages(fake_rclpy, monkeypatch):
-    messages = pytest.importorskip("hubbeam_ros.runtime.messages")
+    messages = pytest.importorskip("hubbeam_ros.nodes.messages")
     from hubbeam_ros.nodes.base import NodeComponent, Port, ServicePort
 
     ts = messages.typestore()

@@ -26,7 +26,7 @@ import numpy as np
 from ..parameters import ParamSpec
 from ..plugins import load_factory
 from .base import NodeComponent, Port, Publish, QOS_SENSOR, rig_for
-from ..runtime.messages import PLANT_TRUTH, plant_truth_values
+from .messages import PLANT_TRUTH, plant_truth_values
 
 __all__ = ["SensorDriver", "DRIVER_PARAMS"]
 

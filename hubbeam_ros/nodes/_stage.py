@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from ..parameters import ParameterError
-from ..runtime.messages import (
+from .messages import (
     MOTOR_COMMAND, STAGE_COMMAND, STAGE_REQUEST, motor_command_values, stage_request_values,
 )
 from .base import NodeComponent, Port, Publish, QOS_RELIABLE, SampleSync
@@ -71,7 +71,7 @@ class StageNode(NodeComponent):
         got = self.sync.offer(topic, stamp, value)
         if got is None:
             return []
-        from ..runtime.messages import stage_command
+        from .messages import stage_command
 
         u, mode = self.compute(stamp * 1e-9, got)
         return [(f"{self.stage}/cmd", stage_command(stamp, u, self.stage, mode))]

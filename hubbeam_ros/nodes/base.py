@@ -8,7 +8,7 @@ time and wiring and calls the component's callbacks. This is the Drake idea
 at a smaller scale: the component is pure, the runtime owns time and wiring.
 
 Messages passed in and out are instances of the rosbags typestore classes
-(see :mod:`hubbeam_ros.runtime.messages`), whose field names are those of the
+(see :mod:`hubbeam_ros.nodes.messages`), whose field names are those of the
 ROS message definitions; the rclpy binding converts them field by field.
 
 Topic names in ports are *relative* (``encoder``, ``motor/cmd``); the runtime

@@ -12,7 +12,7 @@ import sys
 from typing import Any, Mapping
 
 from ..control.coarse import PARAMS, CoarseController
-from ..runtime.messages import JOINT_STATE, STAGE_COMMAND, STRAIN_GAUGES, joint_state_values, strain_gauges_values
+from .messages import JOINT_STATE, STAGE_COMMAND, STRAIN_GAUGES, joint_state_values, strain_gauges_values
 from ._stage import STAGE_PORTS, StageNode
 from .base import Port, QOS_RELIABLE, QOS_SENSOR
 

@@ -10,7 +10,7 @@ import sys
 from typing import Any, Mapping
 
 from ..rig.sensors import Encoder
-from ..runtime.messages import JOINT_STATE, joint_state
+from .messages import JOINT_STATE, joint_state
 from ._sensor_driver import SensorDriver
 from .base import Port, Publish, QOS_SENSOR
 

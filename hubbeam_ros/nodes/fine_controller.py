@@ -13,7 +13,7 @@ import sys
 from typing import Any, Mapping
 
 from ..control.fine import PARAMS, FineController
-from ..runtime.messages import JOINT_STATE, PSD_SPOT, STAGE_COMMAND, joint_state_values, psd_spot_values
+from .messages import JOINT_STATE, PSD_SPOT, STAGE_COMMAND, joint_state_values, psd_spot_values
 from ._stage import STAGE_PORTS, StageNode
 from .base import Port, QOS_RELIABLE, QOS_SENSOR
 

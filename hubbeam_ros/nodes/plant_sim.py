@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 from ..parameters import ParamSpec
 from ..plugins import PluginError, load_factory
-from ..runtime.messages import MOTOR_COMMAND, PLANT_TRUTH, motor_command_values, plant_truth_from_outputs
+from .messages import MOTOR_COMMAND, PLANT_TRUTH, motor_command_values, plant_truth_from_outputs
 from .base import NodeComponent, Port, Publish, QOS_RELIABLE, QOS_SENSOR, rig_for
 
 PARAMS = (

@@ -12,7 +12,7 @@ import sys
 from typing import Any, Mapping
 
 from ..rig.sensors import Psd
-from ..runtime.messages import PSD_SPOT, psd_spot
+from .messages import PSD_SPOT, psd_spot
 from ._sensor_driver import SensorDriver
 from .base import Port, Publish, QOS_SENSOR
 

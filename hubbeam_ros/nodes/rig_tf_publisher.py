@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 from ..parameters import ParamSpec
 from ..rig import HubBeamModel
-from ..runtime.messages import STRAIN_GAUGES, TF_MESSAGE, strain_gauges_values, tf_message
+from .messages import STRAIN_GAUGES, TF_MESSAGE, strain_gauges_values, tf_message
 from .base import NodeComponent, Port, Publish, QOS_RELIABLE, QOS_SENSOR, rig_for
 
 PARAMS = (

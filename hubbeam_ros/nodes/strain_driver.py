@@ -10,7 +10,7 @@ import sys
 from typing import Any, Mapping
 
 from ..rig.sensors import StrainGauges
-from ..runtime.messages import STRAIN_GAUGES, strain_gauges
+from .messages import STRAIN_GAUGES, strain_gauges
 from ._sensor_driver import SensorDriver
 from .base import Port, Publish, QOS_SENSOR
 

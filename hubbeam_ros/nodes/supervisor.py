@@ -21,7 +21,7 @@ from typing import Any, Mapping
 from ..control.supervisor import PARAMS as SUPERVISOR_PARAMS
 from ..control.supervisor import Supervisor
 from ..parameters import ParamSpec
-from ..runtime import messages as M
+from . import messages as M
 from .base import NodeComponent, Port, Publish, QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR, SampleSync, ServicePort, rig_for
 
 NODE_PARAMS = (

@@ -61,9 +61,9 @@ from rosbags.rosbag2 import CompressionMode, Reader, ReaderError, StoragePlugin,
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 
-from . import messages as M
+from ..nodes import messages as M
 from .cdr import cdr_serializer, decode_columns
-from .errors import (
+from ..errors import (
     BagError,
     BagExistsError,
     BagNotFoundError,
@@ -187,7 +187,7 @@ class BagWriter:
         Bag directory to create; the storage file is ``<name>.mcap`` / ``<name>.db3``.
     storage : {'mcap', 'sqlite3'}
     typestore : rosbags Typestore, optional
-        Default :func:`hubbeam_ros.runtime.messages.typestore`.
+        Default :func:`hubbeam_ros.nodes.messages.typestore`.
     overwrite : bool
         Replace an existing non-empty directory, but only one that holds
         nothing but bag files (metadata.yaml, .mcap, .db3).
@@ -609,7 +609,7 @@ def read_bag(
         Namespace of relative names, default ``'/hubbeam'``; None detects it
         from the frozen topics in the bag (e.g. ``'/bench1/hubbeam'``).
     typestore : rosbags Typestore, optional
-        Default :func:`hubbeam_ros.runtime.messages.typestore`.
+        Default :func:`hubbeam_ros.nodes.messages.typestore`.
     check_types : bool
         Check topics listed in :data:`EXPECTED_TYPES` have their expected type.
 

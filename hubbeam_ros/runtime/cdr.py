@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 import numpy as np
 from rosbags.interfaces import Nodetype
 
-from . import messages as M
-from .errors import BagWriteError
+from ..nodes import messages as M
+from ..errors import BagWriteError
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore

@@ -32,7 +32,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..nodes.base import NodeComponent, Port
-from .errors import HubbeamError
+from ..errors import HubbeamError
 
 __all__ = ["EmbeddedRuntime", "GraphError", "CallStats"]
 

@@ -23,7 +23,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 from rosbags.interfaces import Connection, MessageDefinitionFormat
 
-from .errors import NotABagError
+from ..errors import NotABagError
 
 __all__ = ["McapStorage", "mcap_scan"]
 

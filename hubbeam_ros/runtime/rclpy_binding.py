@@ -77,7 +77,7 @@ import numpy as np
 
 from hubbeam_ros.nodes.base import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR, NodeComponent, Publish
 from hubbeam_ros.parameters import ParameterError, ParamSpec, node_defaults
-from hubbeam_ros.runtime.errors import HubbeamError, InterfaceError
+from hubbeam_ros.errors import HubbeamError, InterfaceError
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from rosbags.typesys.store import Typestore
@@ -139,7 +139,7 @@ def run_component(
         ``factory(params) -> component``, called with the declared parameter
         values; default ``component_cls(params)``.
     typestore : rosbags Typestore, optional
-        Message definitions; default :func:`hubbeam_ros.runtime.messages.typestore`.
+        Message definitions; default :func:`hubbeam_ros.nodes.messages.typestore`.
     namespace : str, optional
         Namespace given to the node; a ``-r __ns:=...`` remap overrides it.
         Default: none, the ROS arguments decide.
@@ -160,7 +160,7 @@ def run_component(
         return 2
 
     if typestore is None:
-        from hubbeam_ros.runtime.messages import typestore as default_typestore
+        from hubbeam_ros.nodes.messages import typestore as default_typestore
 
         try:
             typestore = default_typestore()

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..nodes.graph import GRAPH, component_class
 from .embedded import EmbeddedRuntime
-from .messages import plant_truth_values, pointing_status_values
+from ..nodes.messages import plant_truth_values, pointing_status_values
 
 __all__ = ["SimResult", "run_sim", "DRIVERS"]
 
