@@ -7,6 +7,10 @@ the search box. Fitting is a batched grid search (all grid points of a
 candidate are predicted in one vectorised call), refined once around the best
 point, with a parabolic step per parameter; uncertainty comes from the
 curvature of the fit objective, inflated by the residuals' correlation length.
+The sliding-friction levels (Coulomb, viscous) are fitted on a segment-robust
+objective (:attr:`Candidate.robust`: an unknown residual scale per prediction
+segment): one segment that no variant explains (on a pulse bag, one slewing
+segment held 60 % of the fit sum of squares) otherwise pulls them.
 
 =====================  =====================================  ==========================
 effect                 parameters                             implementation
@@ -86,6 +90,10 @@ class Candidate:
     params: tuple[Param, ...]
     build: Callable[[ModelSpec, Sequence[float]], ModelSpec]
     family: str  # 'hub', 'beam', 'drive', 'sensor'
+    #: Fit on the segment-robust objective (geometric mean of the per-segment mean squares,
+    #: i.e. the likelihood with an unknown residual scale per segment) instead of the pooled
+    #: mean square: for effects whose fit a single badly anchored or drifting segment can bias.
+    robust: bool = False
 
     def spec(self, nominal: ModelSpec, values: Sequence[float]) -> ModelSpec:
         s = self.build(nominal, [float(v) for v in values])
@@ -138,12 +146,14 @@ def candidates(nominal: ModelSpec) -> list[Candidate]:
             (Param("coulomb", 0.2 * fc, 3.0 * fc, fc, log=True, unit="N m"),),
             lambda s, v: sliding(s, coulomb=v[0]),
             "hub",
+            robust=True,
         ),
         Candidate(
             "viscous_friction",
             (Param("viscous", 0.0, 0.15, b, unit="N m s/rad"),),
             lambda s, v: sliding(s, viscous=v[0]),
             "hub",
+            robust=True,
         ),
         Candidate(
             "tip_mass",

@@ -169,6 +169,31 @@ def _score(specs: list[ModelSpec], preps: list[Prepared], which: str, rig: Rig) 
     return np.sqrt(ss / np.maximum(cnt, 1)), per
 
 
+def _segment_robust(per: list) -> np.ndarray:
+    """(G,) segment-robust fit objective in gap units: the square root of the sample-weighted
+    geometric mean of the per-segment mean squares. It is the profile likelihood of residuals
+    whose scale is unknown and separate per segment (``sum_s n_s log ms_s``), so one segment the
+    model cannot explain anyway (a poor anchor, a drifting integrator) cannot pull the
+    parameters the way it does the pooled mean square."""
+    num = 0.0
+    den = 0.0
+    for r in per:
+        if r is None:
+            continue
+        ok = np.isfinite(r)
+        ss = np.where(ok, r * r, 0.0).sum(axis=(2, 3))  # (G, S)
+        n = ok.sum(axis=(2, 3))
+        ms = ss / np.maximum(n, 1)
+        num = num + (n * np.log(ms + 1e-9)).sum(axis=1)
+        den = den + n.sum(axis=1)
+    return np.exp(0.5 * num / np.maximum(den, 1))
+
+
+def _objective(specs: list[ModelSpec], preps: list[Prepared], rig: Rig, robust: bool):
+    g, per = _score(specs, preps, "fit", rig)
+    return (_segment_robust(per) if robust else g), g, per
+
+
 def _corr_length(r: np.ndarray) -> float:
     """Integrated autocorrelation length (samples) of residuals (S, N, 4), the largest channel."""
     best, tau = -1.0, 1.0
@@ -220,7 +245,8 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
     axes = [p.to_u(p.grid(nc)) for p in ps]
     pts = np.array(np.meshgrid(*axes, indexing="ij")).reshape(dim, -1).T
     vals = [[float(p.from_u(u)) for p, u in zip(ps, pt)] for pt in pts]
-    gaps, _ = _score([cand.spec(nominal, v) for v in vals], preps, "fit", rig)
+    robust = cand.robust
+    gaps, _, _ = _objective([cand.spec(nominal, v) for v in vals], preps, rig, robust)
     evals += len(vals)
     i = int(np.argmin(gaps))
     centre = pts[i]
@@ -234,7 +260,7 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
         faxes.append(np.linspace(a, b, nf))
     fpts = np.array(np.meshgrid(*faxes, indexing="ij")).reshape(dim, -1).T
     fvals = [[float(p.from_u(u)) for p, u in zip(ps, pt)] for pt in fpts]
-    fgaps, _ = _score([cand.spec(nominal, v) for v in fvals], preps, "fit", rig)
+    fgaps, fpooled, _ = _objective([cand.spec(nominal, v) for v in fvals], preps, rig, robust)
     evals += len(fvals)
     J = (fgaps**2).reshape([nf] * dim)
     j = np.unravel_index(int(np.argmin(J)), J.shape)
@@ -260,12 +286,13 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
                 curv[d] = c2
     cand_vals = [float(p.from_u(u)) for p, u in zip(ps, new_u)]
     best_vals = [float(p.from_u(u)) for p, u in zip(ps, best_u)]
-    g2, per = _score([cand.spec(nominal, cand_vals)], preps, "fit", rig)
+    g2, p2, per = _objective([cand.spec(nominal, cand_vals)], preps, rig, robust)
     evals += 1
     if g2[0] ** 2 <= best_J:
-        values, gfit = cand_vals, float(g2[0])
+        values, gfit, gobj = cand_vals, float(p2[0]), float(g2[0])
     else:
-        values, gfit = best_vals, math.sqrt(best_J)
+        values, gobj = best_vals, math.sqrt(best_J)
+        gfit = float(fpooled.reshape([nf] * dim)[j])
         per = None
     # uncertainty: var(u) = 2 J / (N_eff J''), N_eff = samples / correlation length
     sig: list[float | None] = [None] * dim
@@ -275,7 +302,7 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
         neff = max(1.0, nres / tau)
         for d in range(dim):
             if curv[d] is not None and curv[d] > 0:
-                su = math.sqrt(2.0 * gfit**2 / (neff * curv[d]))
+                su = math.sqrt(2.0 * gobj**2 / (neff * curv[d]))
                 p = ps[d]
                 sig[d] = float(su * values[d]) if p.log else float(su)
     return Fit(cand, values, sig, gfit, cand.spec(nominal, values), evals)

@@ -2,13 +2,13 @@
 
 Bag-level problems (missing path, missing topic, wrong type, empty topic) are
 raised by :mod:`hubbeam_ros.runtime.bag` with its own typed errors
-(:class:`hubbeam_ros.runtime.errors.BagError` and subclasses); the errors
+(:class:`hubbeam_ros.errors.BagError` and subclasses); the errors
 here are about a recording that reads fine but cannot be diagnosed.
 """
 
 from __future__ import annotations
 
-from ..runtime.errors import HubbeamError
+from ..errors import HubbeamError
 
 __all__ = ["DiagnosisError", "RecordingError", "TooShortError", "NoExcitationError"]
 

@@ -151,7 +151,7 @@ def recording_from_bag(path: str | Path, namespace: str = "/hubbeam", min_durati
 
     Raises
     ------
-    hubbeam_ros.runtime.errors.BagError
+    hubbeam_ros.errors.BagError
         (and subclasses) a missing bag, a missing or empty topic, a topic of
         the wrong type: the message names what is missing.
     RecordingError, TooShortError, NoExcitationError
@@ -237,7 +237,7 @@ def recording_from_outputs(
 
 def write_bag(rec: Recording, path: str | Path, storage: str = "mcap", namespace: str = "/hubbeam", overwrite: bool = True) -> Path:
     """Record ``rec`` as a rosbag2 bag with the frozen topics and types (no truth topic)."""
-    from ..runtime import messages as M
+    from ..nodes import messages as M
     from ..runtime.bag import BagWriter
 
     ns = "/" + namespace.strip("/")
