@@ -18,16 +18,6 @@ from hubbeam_ros.control.coarse import CoarseController
 from hubbeam_ros.rig import load_rig, make_no_stiction_standin, make_standin
 
 
-@pytest.fixture(scope="module")
-def rig():
-    return load_rig()
-
-
-@pytest.fixture(scope="module")
-def coarse(rig):
-    return CoarseController(rig)
-
-
 # -- summarize -------------------------------------------------------------------------
 def test_summarize_known_answers(rig):
     dt = rig.dt

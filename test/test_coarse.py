@@ -36,16 +36,6 @@ COARSE_ONLY = {"handoff_samples": 100000}
 
 
 @pytest.fixture(scope="module")
-def rig():
-    return load_rig()
-
-
-@pytest.fixture(scope="module")
-def coarse(rig):
-    return CoarseController(rig)
-
-
-@pytest.fixture(scope="module")
 def model5(rig):
     """The stand-in's beam model (5 modes per beam), built once."""
     return HubBeamModel(rig, 5)

@@ -45,6 +45,7 @@ def test_published_frequency_shift_on_hysteretic_standin(seed):
     assert 3.0 < t_stick < 12.0, "the hub must slide during the pulse and stick after it"
     f_slide = dominant_hz(sa[(t > 0.5) & (t < 3.0)])
     f_stuck = dominant_hz(sa[t > t_stick + 0.5])
+    print(f"seed {seed}: strain rings at {f_slide:.3f} Hz sliding, {f_stuck:.3f} Hz stuck (hub sticks at {t_stick:.2f} s)")
     # frequency resolution of a 2.5 s window is ~0.4 Hz raw, the padded peak is far finer;
     # 3 % separates 1.43 from 1.0 with a wide margin
     assert f_slide == pytest.approx(1.43, rel=0.03)

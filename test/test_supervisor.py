@@ -22,11 +22,6 @@ from hubbeam_ros.parameters import node_defaults
 from hubbeam_ros.rig import load_rig
 
 
-@pytest.fixture(scope="module")
-def rig():
-    return load_rig()
-
-
 class Feed:
     """Steps a supervisor at 1 kHz with readings that default to a quiet rig, spot at x."""
 

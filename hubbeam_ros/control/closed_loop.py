@@ -32,14 +32,12 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ..rig.params import Rig, load_rig
-from ..rig.sensors import Encoder, Psd, StrainGauges
+from ..rig.sensors import SENSOR_SEED_TAGS, Encoder, Psd, StrainGauges, sensor_rng
 from .coarse import CoarseController
 from .supervisor import Phase, StageRequest, Supervisor
 
-__all__ = ["run_closed_loop", "summarize", "RunResult", "ZeroFine", "default_fine_factory", "SENSOR_SEED_TAGS"]
+__all__ = ["run_closed_loop", "summarize", "RunResult", "ZeroFine", "default_fine_factory"]
 
-#: Stream tags of the sensor noise (``SeedSequence([seed, tag])``), as the sensor driver nodes use.
-SENSOR_SEED_TAGS = {"encoder": 1, "strain": 2, "psd": 3}
 
 
 # ---------------------------------------------------------------------------------
@@ -247,7 +245,7 @@ def run_closed_loop(
     n = int(round(float(duration) / dt))
     if n < 1:
         raise ValueError(f"duration {duration} s is shorter than one sample")
-    ss = {k: np.random.default_rng(np.random.SeedSequence([int(seed), tag])) for k, tag in SENSOR_SEED_TAGS.items()}
+    ss = {k: sensor_rng(seed, k) for k in SENSOR_SEED_TAGS}
     enc = Encoder.from_rig(r)
     gauges = StrainGauges.from_rig(r, ss["strain"])
     psd = Psd.from_rig(r, ss["psd"])

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..parameters import ParamSpec
 from ..plugins import load_factory
+from ..rig.sensors import sensor_rng
 from .base import NodeComponent, Port, Publish, QOS_SENSOR, rig_for
 from .messages import PLANT_TRUTH, plant_truth_values
 
@@ -41,14 +42,14 @@ DRIVER_PARAMS = (
 class SensorDriver(NodeComponent):
     """Base of the encoder, strain and PSD drivers (see the module docstring)."""
 
-    seed_tag = 0
+    sensor = ""  # 'encoder', 'strain' or 'psd': names the noise stream (rig.sensors.SENSOR_SEED_TAGS)
     subscribes = (Port("plant/truth", PLANT_TRUTH, QOS_SENSOR),)
     parameters = DRIVER_PARAMS
 
     def __init__(self, overrides: Mapping[str, Any] | None = None) -> None:
         super().__init__(overrides)
         self.rig = rig_for(self.params)
-        rng = np.random.default_rng(np.random.SeedSequence([int(self.params["seed"]), self.seed_tag]))
+        rng = sensor_rng(int(self.params["seed"]), self.sensor)
         self.setup_chain(rng)
         self.daq = None
         if self.params["source"] != "truth":

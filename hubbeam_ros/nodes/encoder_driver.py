@@ -17,7 +17,7 @@ from .base import Port, Publish, QOS_SENSOR
 
 class EncoderDriver(SensorDriver):
     node_name = "encoder_driver"
-    seed_tag = 1
+    sensor = "encoder"
     publishes = (Port("encoder", JOINT_STATE, QOS_SENSOR),)
 
     def setup_chain(self, rng) -> None:

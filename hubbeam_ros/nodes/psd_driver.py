@@ -19,7 +19,7 @@ from .base import Port, Publish, QOS_SENSOR
 
 class PsdDriver(SensorDriver):
     node_name = "psd_driver"
-    seed_tag = 3
+    sensor = "psd"
     publishes = (Port("psd", PSD_SPOT, QOS_SENSOR),)
 
     def setup_chain(self, rng) -> None:

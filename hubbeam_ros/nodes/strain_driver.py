@@ -17,7 +17,7 @@ from .base import Port, Publish, QOS_SENSOR
 
 class StrainDriver(SensorDriver):
     node_name = "strain_driver"
-    seed_tag = 2
+    sensor = "strain"
     publishes = (Port("strain", STRAIN_GAUGES, QOS_SENSOR),)
 
     def setup_chain(self, rng) -> None:

@@ -19,6 +19,8 @@ import numpy as np
 from .params import Rig
 
 __all__ = [
+    "SENSOR_SEED_TAGS",
+    "sensor_rng",
     "Encoder",
     "StrainGauges",
     "Psd",
@@ -27,6 +29,16 @@ __all__ = [
     "spot_exact",
     "quantize",
 ]
+
+
+#: Noise stream of each sensor: ``SeedSequence([seed, tag])``. The driver nodes and the
+#: ROS-free closed loop draw from the same streams, so a seed means the same noise in both.
+SENSOR_SEED_TAGS = {"encoder": 1, "strain": 2, "psd": 3}
+
+
+def sensor_rng(seed: int, sensor: str) -> np.random.Generator:
+    """The noise generator of ``sensor`` ('encoder', 'strain' or 'psd') for a run's ``seed``."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), SENSOR_SEED_TAGS[sensor]]))
 
 
 def quantize(value, lsb: float, full_scale: float | None = None):
