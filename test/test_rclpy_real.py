@@ -63,7 +63,8 @@ def test_converted_messages_serialize_as_rosbags_does(msgtype):
     # rosbags -> rclpy -> rmw's CDR -> rosbags
     assert_msg_equal(TS.deserialize_cdr(serialize_message(conv.to_ros(msg)), msgtype), normal)
     # rosbags' CDR -> rclpy -> rosbags
-    ros = deserialize_message(TS.serialize_cdr(msg, msgtype), conv.ros_type)
+    # rclpy's deserialize_message takes bytes only (rosbags hands out a memoryview)
+    ros = deserialize_message(bytes(TS.serialize_cdr(msg, msgtype)), conv.ros_type)
     assert_msg_equal(conv.from_ros(ros), normal)
 
 
