@@ -1,7 +1,8 @@
 """What the two pointing-stage nodes share: sample sync, stage requests, command tracking.
 
 A stage node steps its controller once per sample, when its sensor topics of
-that sample have all arrived (:class:`~hubbeam_ros.nodes.base.SampleSync`),
+that sample have all arrived, or with a lost reading held at its last value
+once the next sample shows it will not come (:class:`~hubbeam_ros.nodes.base.SampleSync`),
 and publishes the proposed command as a ``StageCommand``. It carries out
 the supervisor's ``pointing/stage_request`` messages addressed to it
 (start/stop) and keeps its controller bumpless by tracking the command
@@ -39,7 +40,7 @@ class StageNode(NodeComponent):
 
         self.rig = rig_for({})
         self.ctrl = self.make_controller(self.params)
-        self.sync = SampleSync(self.sensors)
+        self.sync = SampleSync(self.sensors, int(round(self.rig.dt * 1e9)))
 
     def make_controller(self, params: Mapping[str, Any]) -> Any:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -68,13 +69,14 @@ class StageNode(NodeComponent):
             self.ctrl.track(motor_command_values(msg).voltage)
             return []
         stamp, value = self.extract(topic, msg)
-        got = self.sync.offer(topic, stamp, value)
-        if got is None:
-            return []
         from .messages import stage_command
 
-        u, mode = self.compute(stamp * 1e-9, got)
-        return [(f"{self.stage}/cmd", stage_command(stamp, u, self.stage, mode))]
+        out: Publish = []
+        for s in self.sync.offer(topic, stamp, value):
+            # a reading lost in transport holds its last value for this sample (counted in sync.filled)
+            u, mode = self.compute(s.stamp * 1e-9, s.values)
+            out.append((f"{self.stage}/cmd", stage_command(s.stamp, u, self.stage, mode)))
+        return out
 
     def dispatch(self, rq: Any) -> None:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -32,6 +32,7 @@ __all__ = [
     "ParameterError",
     "rig_for",
     "SampleSync",
+    "Joined",
     "QOS_SENSOR",
     "QOS_RELIABLE",
     "QOS_LATCHED",
@@ -74,34 +75,115 @@ class ServicePort:
     srvtype: str
 
 
-class SampleSync:
-    """Gather the messages of one sample from several topics; fire when all have arrived.
+@dataclass(frozen=True)
+class Joined:
+    """One sample released by :class:`SampleSync`.
 
-    Each sample is identified by its ``header.stamp``. ``offer(topic, stamp,
-    value)`` returns the dict ``{topic: value}`` once every topic has
-    delivered the same stamp, else None. A newer stamp on any topic drops an
-    incomplete older sample (a lost best-effort message skips that sample
-    rather than stalling the node).
+    ``values`` has every topic; those in ``missing`` did not arrive in time and
+    hold their last value (the previous sample's), so the consumer can ride
+    through a lost message and count it.
     """
 
-    def __init__(self, topics: Sequence[str]) -> None:
-        self.topics = tuple(topics)
-        self.stamp: int | None = None
-        self.values: dict[str, Any] = {}
-        self.dropped = 0
+    stamp: int
+    values: dict
+    missing: tuple = ()
 
-    def offer(self, topic: str, stamp: int, value: Any) -> dict[str, Any] | None:
-        if self.stamp is None or stamp > self.stamp:
-            if self.values:
+
+class SampleSync:
+    """Join the readings of one sample from several topics, by acquisition stamp.
+
+    A sample is one acquisition instant: every reading of it carries the same
+    ``header.stamp`` whichever process publishes it. Messages are matched by
+    their sample index ``round(stamp / period)`` (a tolerance of half a period),
+    so small stamp differences (a driver's own clock rounding) still join.
+
+    Release rules, oldest sample first and never out of order:
+
+    * a sample is released as soon as every topic has delivered it;
+    * an incomplete sample is released *with its missing topics holding their
+      last value* (``Joined.missing`` names them) as soon as a later sample is
+      complete, or once a message ``deadline`` samples newer has arrived: a
+      lost or late best-effort message costs one sample of held value, not a
+      stalled loop;
+    * a sample whose missing topic has never been seen is dropped (counted);
+    * a message of a sample already released (or dropped) is late: counted,
+      ignored.
+
+    Why not message_filters' ApproximateTimeSynchronizer: the components are
+    ROS-free (they run in the embedded runtime and in tests), a sample has an
+    exact identity here (one acquisition stamp), and ApproximateTime has no
+    notion of releasing an incomplete set at a deadline: it would drop the
+    sample, where the loop must ride through with the held value.
+
+    Counters: ``complete``, ``filled`` (per topic: samples released with it
+    held), ``dropped`` (samples never released), ``late`` (messages ignored).
+    """
+
+    def __init__(self, topics: Sequence[str], period_ns: int = 1_000_000, deadline: int = 2) -> None:
+        if period_ns <= 0 or deadline < 1:
+            raise ValueError("SampleSync needs period_ns > 0 and deadline >= 1")
+        self.topics = tuple(topics)
+        self.period_ns = int(period_ns)
+        self.deadline = int(deadline)
+        self._pending: dict[int, tuple[int, dict[str, Any]]] = {}
+        self._last: dict[str, Any] = {}
+        self._released: int | None = None
+        self._newest: int | None = None
+        self.complete = 0
+        self.filled: dict[str, int] = {t: 0 for t in self.topics}
+        self.dropped = 0
+        self.late = 0
+
+    @property
+    def held(self) -> int:
+        """Samples released with at least one topic held (sum over topics may count one twice)."""
+        return sum(self.filled.values())
+
+    def offer(self, topic: str, stamp: int, value: Any) -> list[Joined]:
+        """Add one reading; return the samples this completes or gives up on, oldest first."""
+        k = (int(stamp) + self.period_ns // 2) // self.period_ns
+        if self._released is not None and k <= self._released:
+            self.late += 1
+            return []
+        entry = self._pending.get(k)
+        if entry is None:
+            entry = self._pending[k] = (int(stamp), {})
+        entry[1][topic] = value
+        if self._newest is None or k > self._newest:
+            self._newest = k
+        n = len(self.topics)
+        if len(entry[1]) < n and k != min(self._pending) and not self._expired():
+            return []  # fast path: nothing can be released yet
+        return self._release()
+
+    def _expired(self) -> bool:
+        return self._newest - min(self._pending) >= self.deadline
+
+    def _release(self) -> list[Joined]:
+        out: list[Joined] = []
+        n = len(self.topics)
+        while self._pending:
+            j = min(self._pending)
+            stamp, vals = self._pending[j]
+            if len(vals) < n:
+                later_complete = any(len(v) == n for i, (_, v) in self._pending.items() if i > j)
+                if not later_complete and self._newest - j < self.deadline:
+                    break
+            del self._pending[j]
+            self._released = j
+            missing = tuple(t for t in self.topics if t not in vals)
+            if any(t not in self._last for t in missing):
                 self.dropped += 1
-            self.stamp, self.values = stamp, {}
-        elif stamp < self.stamp:
-            return None  # late message of an abandoned sample
-        self.values[topic] = value
-        if len(self.values) == len(self.topics):
-            out, self.values = self.values, {}
-            return out
-        return None
+                self._last.update(vals)
+                continue
+            self._last.update(vals)
+            if missing:
+                for t in missing:
+                    self.filled[t] += 1
+            else:
+                self.complete += 1
+            out.append(Joined(stamp, {t: self._last[t] for t in self.topics}, missing))
+        return out
 
 
 def rig_for(params: Mapping[str, Any]):

@@ -57,7 +57,7 @@ class SupervisorNode(NodeComponent):
         super().__init__(overrides)
         self.rig = rig_for({})
         self.sup = Supervisor(self.rig, self._sup_params())
-        self.sync = SampleSync(_INPUTS)
+        self.sync = SampleSync(_INPUTS, int(round(self.rig.dt * 1e9)))
         self.samples = 0
         self.last_diag_ns: int | None = None
         self.fine_mode = ""
@@ -84,12 +84,12 @@ class SupervisorNode(NodeComponent):
         else:
             v = M.stage_command_values(msg)
             stamp, val = v.stamp_ns, (v.voltage, v.mode)
-        got = self.sync.offer(topic, stamp, val)
-        if got is None:
-            return []
-        return self._sample(stamp, got)
+        out: Publish = []
+        for s in self.sync.offer(topic, stamp, val):
+            out += self._sample(s.stamp, s.values, s.missing)
+        return out
 
-    def _sample(self, stamp: int, got: Mapping[str, Any]) -> Publish:
+    def _sample(self, stamp: int, got: Mapping[str, Any], missing: tuple = ()) -> Publish:
         t = stamp * 1e-9
         x, ok = got["psd"]
         sa, sb = got["strain"]
@@ -97,9 +97,13 @@ class SupervisorNode(NodeComponent):
         fc, fmode = got["fine/cmd"]
         self.fine_mode = fmode
         phase0 = self.sup.phase
-        u = self.sup.step(t, psd_valid=ok, psd_x=x if ok else None, hub_angle=got["encoder"], strain_a=sa,
-                          strain_b=sb, coarse_cmd=cc, fine_cmd=fc, fine_fallback=(fmode == "fallback"),
-                          coarse_done=(cmode == "done"))
+        # a sensor reading lost in transport is not fresh (None): the supervisor's sensor_timeout
+        # decides when sustained loss is a fault; a lost stage command holds the stage's last one
+        fresh = lambda topic, v: None if topic in missing else v  # noqa: E731
+        u = self.sup.step(t, psd_valid=fresh("psd", ok), psd_x=fresh("psd", x if ok else None),
+                          hub_angle=fresh("encoder", got["encoder"]), strain_a=fresh("strain", sa),
+                          strain_b=fresh("strain", sb), coarse_cmd=cc, fine_cmd=fc,
+                          fine_fallback=(fmode == "fallback"), coarse_done=(cmode == "done"))
         out: Publish = [
             ("pointing/stage_request", M.stage_request(stamp, rq.action, rq.stage, rq.reason, rq.hub_angle,
                                                        rq.u_applied, rq.target_x, rq.target_angle))
@@ -126,11 +130,14 @@ class SupervisorNode(NodeComponent):
         level = "error" if s["phase"] == "fault" else "ok"
         msg = s["fault_reason"] or s["detail"]
         vals = {"phase": s["phase"], "in_spec": s["in_spec"], "target_x": s["target_x"],
-                "last_command_v": f"{s['last_command']:.4f}", "incomplete_samples": self.sync.dropped}
-        if self.sync.dropped > self.dropped_reported and level == "ok":
+                "last_command_v": f"{s['last_command']:.4f}", "samples_complete": self.sync.complete,
+                "samples_dropped": self.sync.dropped, "messages_late": self.sync.late,
+                **{f"held_{k.replace('/', '_')}": n for k, n in self.sync.filled.items()}}
+        lost = self.sync.dropped + self.sync.held
+        if lost > self.dropped_reported and level == "ok":
             level = "warn"
-            msg = f"{self.sync.dropped - self.dropped_reported} incomplete samples skipped; {msg}"
-        self.dropped_reported = self.sync.dropped
+            msg = f"{lost - self.dropped_reported} samples ridden through with a lost reading held; {msg}"
+        self.dropped_reported = lost
         return M.diagnostic_array(stamp, [("hubbeam: pointing supervisor", level, msg, vals, "hubbeam")])
 
     def on_service(self, name: str, request: Any, now: int) -> Any:
