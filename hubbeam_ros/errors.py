@@ -20,6 +20,8 @@ __all__ = [
     "TopicTypeError",
     "EmptyTopicError",
     "MessageDecodeError",
+    "RigConfigError",
+    "BagDamagedError",
 ]
 
 
@@ -71,3 +73,24 @@ class EmptyTopicError(BagError):
 
 class MessageDecodeError(BagError):
     """A recorded message cannot be deserialized with its topic's message type."""
+
+
+class BagDamagedError(NotABagError):
+    """The bag's storage is damaged (a bad chunk, a cut file, a recording killed
+    mid-write) so badly that no message could be read. ``damage`` lists each
+    damaged region as ``(file, offset, what)``."""
+
+    def __init__(self, message: str, damage: tuple[tuple[str, int, str], ...] = ()) -> None:
+        super().__init__(message)
+        self.damage = tuple(damage)
+
+
+# -- rig configuration ---------------------------------------------------------
+class RigConfigError(HubbeamError, ValueError):
+    """The rig configuration (``config/rig.yaml``) is missing, malformed or has a
+    value of the wrong type or out of range. ``problems`` lists every bad key as
+    ``(key, value, what is allowed)``; nothing of the configuration is applied."""
+
+    def __init__(self, message: str, problems: tuple[tuple[str, object, str], ...] = ()) -> None:
+        super().__init__(message)
+        self.problems = tuple(problems)
