@@ -60,6 +60,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         seed=args.seed, duration=args.duration, initial_angle=args.initial_angle, plant=args.plant,
         out=out, storage=args.storage, compression=args.compression, overwrite=args.overwrite, node_overrides=_parse_sets(args.set),
         progress=None if args.quiet else print_progress, profile=args.profile,
+        transport=args.transport,
     )
     s = res.summary
     if args.json:
@@ -81,6 +82,10 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         print(f"hold RMS / max   {s['hold_rms_m'] * 1e6:.2f} / {s['hold_max_m'] * 1e6:.2f} um (last {load_rig().hold_window:.0f} s)")
         print(f"final phase      {s['final_phase']}")
         print(f"bag              {out}  ({s['messages']} messages; {s['realtime_ratio']} x real time)")
+        if "transport" in s:
+            tt = s["transport"]["totals"]
+            print(f"transport        {tt['deliveries']} deliveries: {tt['delivered']} delivered, {tt['dropped']} dropped, "
+                  f"{tt['stale']} stale, {tt['in_flight']} in flight at the end (per topic in the JSON)")
         if args.json:
             print(f"summary          {args.json}")
         if args.plot:
@@ -212,6 +217,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", help="override a node parameter (repeatable)")
     s.add_argument("--profile", action="store_true", help="measure each node callback's CPU cost (in the JSON)")
     s.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    s.add_argument("--transport", default=None, metavar="FILE_OR_SPEC",
+                   help="run through a seeded transport model (latency, drops, clock offsets, timer jitter): a YAML "
+                        "file or a spec like 'seed=1; topic * latency=uniform(0.3ms,1.5ms) drop=0.01; node * jitter=0.2ms' "
+                        "(hubbeam_ros/runtime/transport.py); its counts go in the JSON under 'transport'")
     s.set_defaults(func=_cmd_sim)
 
     r = sub.add_parser("replay", help="feed a bag's recorded inputs through a node with other parameters (offline tuning)")

@@ -16,6 +16,17 @@ For a seed, a run is bit-for-bit repeatable. Per-callback CPU costs can be
 collected (``profile=True``) to show that each node's 1 kHz callback fits in
 its period under rclpy.
 
+With a transport model (``transport=``, :mod:`hubbeam_ros.runtime.transport`)
+the runtime is event driven instead: one heap of (time, rank, order, seq,
+event) holds timer firings (rank 0: at equal times timers fire first, in the
+order the components were added, as rclpy's executor takes ready timers
+before subscriptions) and message deliveries (rank 1, in publication order at
+equal times). A delivery the model makes instant (zero latency, nothing of the
+same link still in flight) is handed over breadth first as above, so a model
+that changes nothing gives bit-for-bit the run without one. Each node sees
+the global clock plus its offset; messages are recorded and tapped at their
+publication time on the global clock (a recorder on the publishing side).
+
 Topic names resolve as in ROS: a relative port name goes under the
 namespace (default ``/hubbeam``), an absolute one stays; ``remap`` maps
 resolved names to others.
@@ -90,6 +101,10 @@ class EmbeddedRuntime:
         Clock at start (ns).
     profile : bool
         Collect per-callback CPU costs (:meth:`stats`).
+    transport : TransportModel, optional
+        Delivery latency, drops, order, node clock offsets and timer jitter
+        (:mod:`hubbeam_ros.runtime.transport`); None: synchronous and ideal.
+        What the model did: :meth:`transport_summary`.
     """
 
     def __init__(
@@ -100,6 +115,7 @@ class EmbeddedRuntime:
         remap: Mapping[str, str] | None = None,
         start_ns: int = 0,
         profile: bool = False,
+        transport: Any = None,
     ) -> None:
         self.namespace = namespace if namespace.startswith("/") else "/" + namespace
         self.recorder = recorder
@@ -114,6 +130,17 @@ class EmbeddedRuntime:
         self._queue: deque[tuple[str, str, Any]] = deque()
         self.published = 0
         self._taps: dict[str, list[Callable[[Any, int], None]]] = {}
+        self._tr = None
+        if transport is not None:
+            from .transport import TransportState
+
+            self._tr = TransportState(transport)
+            self._events: list[tuple] = []  # (time, rank, order, seq, payload)
+            self._ready: deque[tuple] = deque()  # instant deliveries, breadth first
+            self._seq = 0
+            self._links: dict[tuple[str, str, int], Any] = {}
+            self._sub_qos: dict[str, list[str]] = {}
+            self._offsets: dict[str, int] = {}
 
     # -- wiring --------------------------------------------------------------------
     def resolve(self, topic: str) -> str:
@@ -138,13 +165,21 @@ class EmbeddedRuntime:
             full = self.resolve(p.topic)
             self._declare(full, p.msgtype, name)
             self._subs.setdefault(full, []).append((node, handlers[p.topic]))
+            if self._tr is not None:
+                self._sub_qos.setdefault(full, []).append(p.qos)
+        if self._tr is not None:
+            self._offsets[name] = self._tr.offset(name)
         period = comp.period
         if period is not None:
             if not period > 0:
                 raise GraphError(f"node '{name}' has a non-positive timer period {period}")
             pns = int(round(period * 1e9))
             self._periods[name] = pns
-            heapq.heappush(self._timers, (self.now + pns, node.order, name))
+            if self._tr is None:
+                heapq.heappush(self._timers, (self.now + pns, node.order, name))
+            else:
+                due = self.now + pns
+                self._push(self._tr.first_firing(name, due), 0, node.order, (name, due))
         return comp
 
     def _declare(self, full: str, msgtype: str, who: str) -> None:
@@ -168,6 +203,8 @@ class EmbeddedRuntime:
 
     # -- running -------------------------------------------------------------------
     def _emit(self, node: _Node, outputs: list) -> None:
+        if self._tr is not None:
+            return self._emit_ev(node, outputs)
         for topic, msg in outputs:
             full = self.resolve(topic)
             if full not in node.pubs:
@@ -198,7 +235,9 @@ class EmbeddedRuntime:
                     self._emit(node, out)
 
     def run_until(self, t_end_ns: int, progress: Callable[[int], None] | None = None, progress_every_ns: int = 1_000_000_000) -> None:
-        """Fire every timer due up to and including ``t_end_ns``."""
+        """Fire every timer due up to and including ``t_end_ns`` (with a transport: every event)."""
+        if self._tr is not None:
+            return self._run_events(t_end_ns, progress, progress_every_ns)
         timers = self._timers
         next_report = self.now + progress_every_ns
         prof = self.profile
@@ -227,6 +266,9 @@ class EmbeddedRuntime:
         The clock moves to ``t_ns`` (it never goes back); no timer fires.
         """
         t = int(t_ns)
+        if self._tr is not None:
+            raise GraphError("inject() replays recorded arrivals and takes no transport model; "
+                             "build the runtime without transport= for replay")
         if t < self.now:
             raise GraphError(f"inject at {t} ns is before the clock ({self.now} ns): messages must come in time order")
         self.now = t
@@ -239,6 +281,10 @@ class EmbeddedRuntime:
         names = {s.name for s in comp.services}
         if service not in names:
             raise GraphError(f"node '{node_name}' offers no service '{service}'; it offers: {', '.join(sorted(names)) or 'none'}")
+        if self._tr is not None:
+            resp = comp.on_service(service, request, self.now + self._offsets[node_name])
+            self._drain()
+            return resp
         resp = comp.on_service(service, request, self.now)
         self._deliver()
         return resp
@@ -250,3 +296,99 @@ class EmbeddedRuntime:
     def stats(self) -> dict[str, dict[str, dict[str, float]]]:
         """Per node, per callback kind: calls, median, 99th percentile and max CPU cost (us)."""
         return {name: n.stats.summary() for name, n in self._nodes.items() if n.stats.samples}
+
+    # -- the event-driven runtime (with a transport model) ------------------------------
+    def transport_summary(self) -> dict[str, Any] | None:
+        """What the transport model did (per topic: deliveries, drops, delay percentiles; per node:
+        timer lateness), or None without a model. See :meth:`TransportState.summary`."""
+        return None if self._tr is None else self._tr.summary()
+
+    @property
+    def transport(self) -> Any:
+        """The :class:`~hubbeam_ros.runtime.transport.TransportState` of the run, or None."""
+        return self._tr
+
+    def _push(self, t: int, rank: int, order: int, payload: Any) -> None:
+        self._seq += 1
+        heapq.heappush(self._events, (t, rank, order, self._seq, payload))
+
+    def _emit_ev(self, node: _Node, outputs: list) -> None:
+        tr, now, rec = self._tr, self.now, self.recorder
+        for topic, msg in outputs:
+            full = self.resolve(topic)
+            if full not in node.pubs:
+                raise GraphError(
+                    f"node '{node.name}' published on {full}, which it did not declare; declared: {', '.join(node.pubs)}"
+                )
+            self.published += 1
+            tr.published(full)
+            if rec is not None:
+                rec.write(full, msg, now)
+            for fn in self._taps.get(full, ()):
+                fn(msg, now)
+            for i, (sub, handler) in enumerate(self._subs.get(full, ())):
+                key = (full, node.name, i)
+                link = self._links.get(key)
+                if link is None:
+                    link = self._links[key] = tr.link(full, node.name, sub.name, self._sub_qos[full][i])
+                fate = link.send(now)
+                if fate is None:
+                    continue
+                t, seq = fate
+                ev = (sub, handler, msg, full, link, seq, now)
+                if t == now and link.inflight == 0:
+                    self._ready.append(ev)
+                else:
+                    link.inflight += 1
+                    self._push(t, 1, 0, ev)
+
+    def _deliver_one(self, ev: tuple) -> None:
+        sub, handler, msg, full, link, seq, sent_at = ev
+        if not link.accept(seq, sent_at, self.now):
+            return
+        local = self.now + self._offsets[sub.name]
+        if self.profile:
+            t0 = time.perf_counter_ns()
+            out = handler(msg, local)
+            sub.stats.add("message:" + full, time.perf_counter_ns() - t0)
+        else:
+            out = handler(msg, local)
+        if out:
+            self._emit_ev(sub, out)
+
+    def _drain(self) -> None:
+        r = self._ready
+        while r:
+            self._deliver_one(r.popleft())
+
+    def _run_events(self, t_end_ns: int, progress: Callable[[int], None] | None, progress_every_ns: int) -> None:
+        ev, tr, prof = self._events, self._tr, self.profile
+        next_report = self.now + progress_every_ns
+        self._drain()
+        while ev and ev[0][0] <= t_end_ns:
+            t, rank, order, _, payload = heapq.heappop(ev)
+            self.now = t
+            if rank == 0:
+                name, due = payload
+                node = self._nodes[name]
+                tr.fired(name)
+                local = t + self._offsets[name]
+                if prof:
+                    t0 = time.perf_counter_ns()
+                    out = node.comp.on_timer(local)
+                    node.stats.add("timer", time.perf_counter_ns() - t0)
+                else:
+                    out = node.comp.on_timer(local)
+                if out:
+                    self._emit_ev(node, out)
+                self._drain()
+                nxt, fire = tr.next_firing(name, due, self._periods[name], t)
+                self._push(fire, 0, order, (name, nxt))
+            else:
+                payload[4].inflight -= 1
+                self._deliver_one(payload)
+                self._drain()
+            if progress is not None and t >= next_report:
+                progress(t)
+                next_report += progress_every_ns
+        self.now = max(self.now, t_end_ns)

@@ -18,7 +18,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ..nodes.graph import GRAPH, component_class
+from ..nodes.graph import component_class, graph_nodes
 from .embedded import EmbeddedRuntime
 from ..nodes.messages import plant_truth_values, pointing_status_values
 
@@ -57,7 +57,7 @@ def run_overrides(seed: int, initial_angle: float | None, plant: str | None) -> 
 
 def build_graph(runtime: EmbeddedRuntime, overrides: Mapping[str, Mapping[str, Any]] | None = None) -> None:
     overrides = overrides or {}
-    for node in GRAPH:
+    for node in graph_nodes(simulated=True):
         cls = component_class(node)
         runtime.add(cls(dict(overrides.get(node.name, {}))), node.name)
 
@@ -75,11 +75,16 @@ def run_sim(
     node_overrides: Mapping[str, Mapping[str, Any]] | None = None,
     progress: Callable[[float, float], None] | None = None,
     profile: bool = False,
+    transport: Any = None,
 ) -> SimResult:
     """Run the graph for ``duration`` seconds; record to ``out`` if given.
 
     ``node_overrides`` adds per-node parameter overrides (``{'fine_controller':
-    {'design_model': 'nominal'}}``) on top of the run's own.
+    {'design_model': 'nominal'}}``) on top of the run's own. ``transport`` (a
+    :class:`~hubbeam_ros.runtime.transport.TransportModel`, a YAML file path or a
+    compact spec; see :mod:`hubbeam_ros.runtime.transport`) runs the graph
+    event driven through that model; the summary then has ``transport``: what
+    the model did (per topic deliveries, drops, delay percentiles).
     """
     from ..control.closed_loop import summarize
     from ..rig import load_rig
@@ -89,6 +94,9 @@ def run_sim(
     ov = run_overrides(seed, initial_angle, plant)
     for k, v in (node_overrides or {}).items():
         ov.setdefault(k, {}).update(v)
+    from .transport import load_transport
+
+    transport = load_transport(transport)
     rig = load_rig()
     recorder = None
     if out is not None:
@@ -115,7 +123,7 @@ def run_sim(
             timeline.append((now * 1e-9, v.phase, v.detail))
             phase_now[0] = v.phase
 
-    rt = EmbeddedRuntime(recorder=recorder, profile=profile)
+    rt = EmbeddedRuntime(recorder=recorder, profile=profile, transport=transport)
     try:
         build_graph(rt, ov)
         rt.tap("plant/truth", on_truth)
@@ -148,6 +156,8 @@ def run_sim(
         "realtime_ratio": round(duration / cpu, 2) if cpu > 0 else None,
         "messages": rt.published,
     })
+    if transport is not None:
+        summary["transport"] = rt.transport_summary()
     return SimResult(summary, t, spot, phases, timeline, cpu, rt.stats() if profile else {}, str(out) if out else None)
 
 
