@@ -22,9 +22,12 @@ matches wins, topics that match none are ideal):
   - ``keep`` (reliable DDS): a message is never delivered before an earlier
     one of the same publisher; if its drawn latency would overtake, it waits
     behind it (head-of-line blocking; its delay is counted as it happened);
-  - ``stale`` (best-effort DDS, the RTPS best-effort reader): a message that
-    arrives after a newer one from the same publisher is discarded, counted
-    as ``stale``; what is delivered is in order, but some arrivals are lost;
+  - ``stale`` (best-effort DDS): a message that arrives after a newer one
+    from the same publisher is discarded, counted as ``stale``; what is
+    delivered is in order, but some arrivals are lost (DDS 1.4, 2.2.3.14:
+    a best-effort reader "may miss some data-samples but it will never see
+    the value of a data-object change from a newer value to an older value";
+    Cyclone DDS drops such a sample as "too old");
   - ``any``: delivered in the order the latencies give (plain UDP);
 
   the default is ``keep`` for ports with reliable or latched QoS and
