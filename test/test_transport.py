@@ -310,3 +310,12 @@ def test_bad_specs_say_what_is_wrong(spec, says):
 def test_missing_yaml_file_is_named(tmp_path):
     with pytest.raises(TransportError, match="not found"):
         load_transport(tmp_path / "nope.yaml")
+
+
+def test_sim_cli_refuses_a_bad_transport_before_writing_a_bag(tmp_path, capsys):
+    from hubbeam_ros.cli import main
+
+    rc = main(["sim", "--duration", "1", "--quiet", "--out", str(tmp_path / "bag"), "--transport", "topic * drop=2"])
+    assert rc == 2
+    assert "drop: expected a probability in [0, 1)" in capsys.readouterr().err
+    assert not (tmp_path / "bag").exists()
