@@ -17,6 +17,7 @@ any namespace)::
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import sys
 from dataclasses import dataclass
@@ -62,16 +63,31 @@ class ParamSpec:
         if self.type not in _TYPES:
             raise ValueError(f"ParamSpec {self.name}: type must be one of {sorted(_TYPES)}")
 
-    def check(self, value: Any) -> Any:
-        """Return ``value`` coerced to this parameter's type, or raise ParameterError."""
+    def check(self, value: Any, node: str = "") -> Any:
+        """Return ``value`` as this parameter's type, or raise ParameterError.
+
+        Typed as rcl types a ROS parameter: a ``'float'`` (ROS double) refuses
+        an integer (``2``; write ``2.0``), an ``'int'`` refuses a float
+        (``2.0``; write ``2``), a ``'float_array'`` refuses integer elements,
+        and ``bool`` is neither an int nor a float. ``node`` names the node in
+        the messages.
+        """
         t = self.type
+        who = f"parameter '{self.name}'" + (f" of node '{node}'" if node else "")
+        if t == "float" and _is_integer(value):
+            raise ParameterError(f"{who} is a double; write {int(value)}.0, not {int(value)}")
+        if t == "int" and isinstance(value, float) and value.is_integer():
+            raise ParameterError(f"{who} is an integer; write {int(value)}, not {value!r}")
+        if t == "float_array" and isinstance(value, (list, tuple)) and any(_is_integer(x) for x in value):
+            fixed = ", ".join(f"{float(x)!r}" if _is_integer(x) else repr(x) for x in value)
+            raise ParameterError(f"{who} is a double array; write [{fixed}], not {list(value)!r}")
         try:
             if t == "bool":
                 if not isinstance(value, bool):
                     raise TypeError
                 v: Any = value
             elif t == "int":
-                if isinstance(value, bool) or not float(value).is_integer():
+                if not _is_integer(value):
                     raise TypeError
                 v = int(value)
             elif t == "float":
@@ -83,20 +99,26 @@ class ParamSpec:
                     raise TypeError
                 v = value
             else:
-                if isinstance(value, (str, bytes)):
+                if isinstance(value, (str, bytes)) or any(isinstance(x, (bool, str, bytes)) for x in value):
                     raise TypeError
                 v = [float(x) for x in value]
         except (TypeError, ValueError):
-            raise ParameterError(f"parameter '{self.name}' must be of type {t}, got {value!r}") from None
+            raise ParameterError(f"{who} must be of type {t}, got {value!r}") from None
         nums = v if isinstance(v, list) else [v] if t in ("int", "float") else []
+        unit = f" {self.unit}" if self.unit else ""
         for x in nums:
             if isinstance(x, float) and not math.isfinite(x):
-                raise ParameterError(f"parameter '{self.name}' must be finite, got {x}")
+                raise ParameterError(f"{who} must be finite, got {x}")
             if self.low is not None and x < self.low:
-                raise ParameterError(f"parameter '{self.name}' = {x} {self.unit} is below its range [{self.low}, {self.high}]")
+                raise ParameterError(f"{who} = {x}{unit} is below its range [{self.low}, {self.high}]")
             if self.high is not None and x > self.high:
-                raise ParameterError(f"parameter '{self.name}' = {x} {self.unit} is above its range [{self.low}, {self.high}]")
+                raise ParameterError(f"{who} = {x}{unit} is above its range [{self.low}, {self.high}]")
         return v
+
+
+def _is_integer(value: Any) -> bool:
+    """An integer value that is not a bool (Python int, numpy integer)."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def config_dir() -> Path:
@@ -183,4 +205,4 @@ def check_params(node_name: str, specs: Sequence[ParamSpec], values: Mapping[str
         missing = sorted(set(by) - set(values))
         if missing:
             raise ParameterError(f"node '{node_name}': parameter(s) {', '.join(missing)} not set{where}")
-    return {k: by[k].check(v) for k, v in values.items() if k in by}
+    return {k: by[k].check(v, node_name) for k, v in values.items() if k in by}
