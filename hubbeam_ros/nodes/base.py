@@ -250,17 +250,32 @@ class NodeComponent:
         """Cross-parameter checks; raise ParameterError. Override as needed."""
 
     def set_parameters(self, changes: Mapping[str, Any]) -> None:
-        """Validate and apply run-time changes atomically (all or none)."""
+        """Validate and apply run-time changes atomically (all or none):
+        :meth:`check_parameters`, then :meth:`apply_parameters`."""
+        self.apply_parameters(self.check_parameters(changes))
+
+    def check_parameters(self, changes: Mapping[str, Any]) -> dict[str, Any]:
+        """Validate run-time changes without applying anything; return them typed.
+
+        Raises ParameterError for an unknown or read-only parameter, a wrong
+        type, a value out of range, or a combination :meth:`validate` refuses.
+        The rclpy binding calls this in the on-set-parameters callback.
+        """
         new = dict(self.params)
         for k, v in changes.items():
             s = self.spec(k)
             if s.read_only:
-                raise ParameterError(f"parameter '{k}' is read-only; set it at start-up")
-            new[k] = s.check(v)
+                raise ParameterError(f"parameter '{k}' of node '{self.node_name}' is read-only; set it at start-up")
+            new[k] = s.check(v, self.node_name)
         self.validate(new)
-        changed = {k: new[k] for k in changes}
-        self.params = new
-        self.on_parameters(changed)
+        return {k: new[k] for k in changes}
+
+    def apply_parameters(self, checked: Mapping[str, Any]) -> None:
+        """Apply changes that :meth:`check_parameters` returned (no further checks),
+        then call :meth:`on_parameters`. The rclpy binding calls this in the
+        post-set-parameters callback, once rclpy has accepted the whole set."""
+        self.params = {**self.params, **checked}
+        self.on_parameters(dict(checked))
 
     @property
     def period(self) -> float | None:
