@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PointingStatus.msg"
   "msg/StageCommand.msg"
   "msg/StageRequest.msg"
+  "msg/DaqSample.msg"
   "srv/Point.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from hubbeam_ros.nodes.amplifier_driver import AmplifierDriver
 from hubbeam_ros.nodes.base import NodeComponent, Port
 from hubbeam_ros.nodes.encoder_driver import EncoderDriver
 from hubbeam_ros.nodes.plant_sim import PlantSim
@@ -23,6 +24,7 @@ def sensors_graph(recorder=None, **plant):
     rt.add(PlantSim(plant))
     for cls in (EncoderDriver, StrainDriver, PsdDriver):
         rt.add(cls({"seed": 4}))
+    rt.add(AmplifierDriver())  # motor/cmd -> the plant, as in the graph
     return rt
 
 
@@ -143,26 +145,40 @@ def test_bad_parameters_and_plugins_are_refused_with_reasons():
 
 
 class _TestDaq:
-    """A test DAQ source (test-only; the package ships none)."""
+    """A test DAQ source (test-only; the package ships only the simulated one)."""
 
-    def __init__(self, rig, params):
+    def __init__(self, rig, options):
         self.k = 0
+        self.options = options
 
-    def read(self):
+    def read(self, now_ns):
         self.k += 1
-        return {"hub_angle": 1e-3 * self.k, "strain_a": 1e-6, "strain_b": -1e-6, "x": 1e-3, "y": 0.0, "in_range": True}
+        return {"hub_angle": 1e-3 * self.k, "strain_a": 1e-6, "strain_b": -1e-6, "x": 1e-3, "y": 0.0, "in_range": True,
+                "counter": 10 + self.k, "stamp_ns": 5_000 + self.k * MS}
 
 
-def make_test_daq(rig, params):
-    return _TestDaq(rig, params)
+def make_test_daq(rig, options):
+    return _TestDaq(rig, options)
 
 
-def test_daq_seam_publishes_hardware_readings_unchanged():
+def test_daq_seam_is_read_once_per_sample_and_every_driver_publishes_its_stamp():
+    from hubbeam_ros.nodes.daq import DaqNode
+    from hubbeam_ros.nodes._hardware import close_all, open_hardware
+
+    close_all()
+    spec = f"{__name__}:make_test_daq,gain=2"
     rt = EmbeddedRuntime()
-    rt.add(EncoderDriver({"source": f"{__name__}:make_test_daq"}))
-    rt.add(PsdDriver({"source": f"{__name__}:make_test_daq"}))
+    rt.add(DaqNode({"source": spec}))
+    rt.add(EncoderDriver({"source": "daq"}))
+    rt.add(PsdDriver({"source": "daq"}))
     enc = collect(rt, "encoder", "position")
     psd = collect(rt, "psd", "x")
+    stamps = []
+    rt.tap("encoder", lambda m, now: stamps.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)))
     rt.run_until(3 * MS)
+    hw = open_hardware(spec, {}, "source")
+    assert hw.k == 3 and hw.options == {"gain": 2}  # read once per sample, options parsed, one object per process
     assert [v for _, v in enc] == [1e-3, 2e-3, 3e-3]  # no quantisation or noise added to hardware readings
     assert [v for _, v in psd] == [1e-3] * 3
+    assert stamps == [5_000 + k * MS for k in (1, 2, 3)]  # the DAQ's own clock, not the node's
+    close_all()

@@ -26,8 +26,8 @@ class EncoderDriver(SensorDriver):
     def reading(self, stamp_ns: int, truth: Any) -> Publish:
         return [("encoder", joint_state(stamp_ns, self.encoder.read(truth.hub_angle)))]
 
-    def passthrough(self, stamp_ns: int, values: Mapping[str, Any]) -> Publish:
-        return [("encoder", joint_state(stamp_ns, float(values["hub_angle"])))]
+    def passthrough(self, stamp_ns: int, values: Any) -> Publish:
+        return [("encoder", joint_state(stamp_ns, float(values.hub_angle)))]
 
 
 def main(args=None) -> int:

@@ -18,6 +18,7 @@ class GraphNode:
     name: str  # ROS node name = executable name = module name under hubbeam_ros.nodes
     cls: str  # component class in that module
     simulated_only: bool = False
+    bench_only: bool = False
 
     @property
     def executable(self) -> str:
@@ -30,18 +31,21 @@ class GraphNode:
 
 GRAPH: tuple[GraphNode, ...] = (
     GraphNode("plant_sim", "PlantSim", simulated_only=True),
+    GraphNode("daq", "DaqNode", bench_only=True),
     GraphNode("encoder_driver", "EncoderDriver"),
     GraphNode("strain_driver", "StrainDriver"),
     GraphNode("psd_driver", "PsdDriver"),
     GraphNode("coarse_controller", "CoarseControllerNode"),
     GraphNode("fine_controller", "FineControllerNode"),
     GraphNode("supervisor", "SupervisorNode"),
+    GraphNode("amplifier_driver", "AmplifierDriver"),
     GraphNode("rig_tf_publisher", "RigTfPublisher"),
 )
 
 
 def graph_nodes(simulated: bool = True) -> list[GraphNode]:
-    return [n for n in GRAPH if simulated or not n.simulated_only]
+    """The simulated graph (``plant_sim``, no ``daq``) or the bench graph (``daq``, no ``plant_sim``)."""
+    return [n for n in GRAPH if (n.bench_only is not simulated) or not (n.simulated_only or n.bench_only)]
 
 
 def component_class(node: GraphNode):

@@ -54,6 +54,11 @@ __all__ = [
     "PSD_SPOT",
     "MOTOR_COMMAND",
     "PLANT_TRUTH",
+    "DAQ_SAMPLE",
+    "CLOCK",
+    "daq_sample",
+    "daq_sample_values",
+    "clock",
     "POINTING_STATUS",
     "DIAGNOSTIC_ARRAY",
     "DIAGNOSTIC_STATUS",
@@ -135,6 +140,8 @@ KEY_VALUE = "diagnostic_msgs/msg/KeyValue"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 STAGE_COMMAND = "hubbeam_msgs/msg/StageCommand"
 STAGE_REQUEST = "hubbeam_msgs/msg/StageRequest"
+DAQ_SAMPLE = "hubbeam_msgs/msg/DaqSample"
+CLOCK = "rosgraph_msgs/msg/Clock"
 POINT_SRV = "hubbeam_msgs/srv/Point"
 POINT_REQUEST = POINT_SRV + "_Request"
 POINT_RESPONSE = POINT_SRV + "_Response"
@@ -143,7 +150,8 @@ TRIGGER_REQUEST = TRIGGER_SRV + "_Request"
 TRIGGER_RESPONSE = TRIGGER_SRV + "_Response"
 
 #: The hubbeam_msgs messages this module expects to find in ``msg_defs/msg``.
-HUBBEAM_MESSAGES = (STRAIN_GAUGES, PSD_SPOT, MOTOR_COMMAND, PLANT_TRUTH, POINTING_STATUS, STAGE_COMMAND, STAGE_REQUEST)
+HUBBEAM_MESSAGES = (STRAIN_GAUGES, PSD_SPOT, MOTOR_COMMAND, PLANT_TRUTH, POINTING_STATUS, STAGE_COMMAND, STAGE_REQUEST,
+                    DAQ_SAMPLE)
 
 # -- frames ----------------------------------------------------------------------
 FRAME_HUB = "hub"  # encoder and strain gauges
@@ -314,6 +322,8 @@ class _Classes:
             "PsdSpot": PSD_SPOT,
             "MotorCommand": MOTOR_COMMAND,
             "PlantTruth": PLANT_TRUTH,
+            "DaqSample": DAQ_SAMPLE,
+            "Clock": CLOCK,
             "PointingStatus": POINTING_STATUS,
             "DiagnosticArray": DIAGNOSTIC_ARRAY,
             "DiagnosticStatus": DIAGNOSTIC_STATUS,
@@ -744,3 +754,33 @@ def trigger_request() -> Any:
 
 def trigger_response(success: bool, message: str = "") -> Any:
     return _C.TriggerResponse(bool(success), message)
+
+
+# -- hubbeam_msgs/DaqSample (/hubbeam/daq/sample) --------------------------------------
+class DaqSampleValues(NamedTuple):
+    stamp_ns: int
+    counter: int
+    hub_angle: float
+    strain_a: float
+    strain_b: float
+    psd_x: float
+    psd_y: float
+    psd_in_range: bool
+
+
+def daq_sample(stamp_ns: int, counter: int, hub_angle: float, strain_a: float, strain_b: float,
+               psd_x: float, psd_y: float, psd_in_range: bool, frame_id: str = FRAME_HUB) -> Any:
+    """One acquisition of the DAQ: digitised readings (rad, -, -, m, m, bool) and its sample counter."""
+    return _C.DaqSample(header(stamp_ns, frame_id), int(counter), float(hub_angle), float(strain_a),
+                        float(strain_b), float(psd_x), float(psd_y), bool(psd_in_range))
+
+
+def daq_sample_values(msg: Any) -> DaqSampleValues:
+    return DaqSampleValues(stamp_ns(msg), int(msg.counter), msg.hub_angle, msg.strain_a, msg.strain_b,
+                           msg.psd_x, msg.psd_y, bool(msg.psd_in_range))
+
+
+# -- rosgraph_msgs/Clock (/clock) --------------------------------------------------------
+def clock(stamp_ns: int) -> Any:
+    """``rosgraph_msgs/msg/Clock`` at ``stamp_ns`` (the simulated time that use_sim_time nodes follow)."""
+    return _C.Clock(time_msg(stamp_ns))

@@ -1,11 +1,32 @@
-"""Node ``plant_sim``: the plant stand-in, driven by ``motor/cmd``, publishing ``plant/truth``.
+"""Node ``plant_sim``: the plant stand-in, driven by ``amplifier/applied``, publishing ``plant/truth``.
 
-At each sample tick it applies the latest command received (zero-order hold
-over the period just ended), then publishes the plant's noise-free physical
-values stamped with the tick's time; the drivers turn them into readings.
-The plant is built by ``FACTORY(rig: dict, seed: int)`` named by the
-``plant`` parameter (``MODULE:FACTORY``, the contract's plug-in; default the
-built-in stand-in :func:`hubbeam_ros.rig.standin.make_standin`).
+Simulation only: the physical rig behind the sensors and the amplifier. The
+plant is built by ``FACTORY(rig: dict, seed: int)`` named by the ``plant``
+parameter (``MODULE:FACTORY``, the contract's plug-in; default the built-in
+stand-in :func:`hubbeam_ros.rig.standin.make_standin`).
+
+Real time (``lockstep: false``, the default). At each tick of its sample
+timer the plant advances over the time since the last tick *in whole
+periods* (a late tick advances two or more: the rig does not wait for the
+software; counted as ``overruns``), then its noise-free values are published
+stamped with the plant's own sample time, which steps by whole periods and
+never goes back: a clock that steps backwards (NTP) or jumps far ahead
+(more than ``max_catch_up`` periods, counted as ``clock_jumps``) costs one
+period, never a crash. The voltage switches at the instant each
+``amplifier/applied`` message arrives (to 0.1 ms), so a command that comes
+late is applied late, as on the rig. The step costs the same whatever the
+timer's jitter: segment lengths are whole multiples of 0.1 ms, and the
+plant caches their step matrices.
+
+Lock-step (``lockstep: true``): ``plant_sim`` is the clock of a simulation
+that runs across processes as fast as the graph allows and is repeatable.
+It publishes ``/clock`` with each sample; the other nodes run with
+``use_sim_time: true``. After publishing sample ``k`` it waits for the
+amplifier's command stamped ``t_k`` and only then advances one period and
+publishes sample ``k + 1``: the command computed from sample ``k`` acts over
+``[t_k, t_k+1]``, exactly as in ``hubbeam sim``. If no command comes within
+``lockstep_timeout`` of wall time (a lost message), it advances with the
+held voltage and counts it.
 """
 
 from __future__ import annotations
@@ -16,23 +37,33 @@ from typing import Any, Mapping
 
 from ..parameters import ParamSpec
 from ..plugins import PluginError, load_factory
-from .messages import MOTOR_COMMAND, PLANT_TRUTH, motor_command_values, plant_truth_from_outputs
+from . import messages as M
 from .base import NodeComponent, Port, Publish, QOS_RELIABLE, QOS_SENSOR, rig_for
 
 PARAMS = (
     ParamSpec("plant", "str", "plant factory MODULE:FACTORY, called as FACTORY(rig: dict, seed: int)", read_only=True),
     ParamSpec("seed", "int", "seed passed to the plant factory", low=0, read_only=True),
     ParamSpec("initial_angle", "float", "hub angle at start, beams straight, at rest", low=-3.2, high=3.2, read_only=True, unit="rad"),
+    ParamSpec("lockstep", "bool", "be the clock (/clock) and wait for each sample's command (simulation across processes)", read_only=True),
+    ParamSpec("lockstep_timeout", "float", "lock-step: wall time to wait for a sample's command before going on with the held one", 0.001, 10.0, unit="s"),
+    ParamSpec("start_delay", "float", "wait this long after start before the first sample (let the other nodes come up)", 0.0, 600.0, read_only=True, unit="s"),
+    ParamSpec("max_catch_up", "int", "real time: most periods one tick advances; a longer gap is a clock jump", 1, 100000),
+    ParamSpec("diagnostics_period", "float", "period of the plant's /diagnostics (0: none)", 0.0, 60.0, unit="s"),
     ParamSpec("rig_file", "str", "rig YAML; empty for the package's config/rig.yaml", read_only=True),
 )
 
 _REQUIRED = ("reset", "advance", "outputs")
+_QUANTUM_NS = 100_000  # voltage switches are kept to 0.1 ms
 
 
 class PlantSim(NodeComponent):
     node_name = "plant_sim"
-    subscribes = (Port("motor/cmd", MOTOR_COMMAND, QOS_RELIABLE),)
-    publishes = (Port("plant/truth", PLANT_TRUTH, QOS_SENSOR),)
+    subscribes = (Port("amplifier/applied", M.MOTOR_COMMAND, QOS_RELIABLE),)
+    publishes = (
+        Port("plant/truth", M.PLANT_TRUTH, QOS_SENSOR),
+        Port("/clock", M.CLOCK, QOS_RELIABLE),
+        Port("/diagnostics", M.DIAGNOSTIC_ARRAY, QOS_RELIABLE),
+    )
     parameters = PARAMS
 
     def __init__(self, overrides: Mapping[str, Any] | None = None) -> None:
@@ -44,29 +75,120 @@ class PlantSim(NodeComponent):
         if missing:
             raise PluginError(f"plant {self.params['plant']} returned an object without {', '.join(missing)}() (see the plant plug-in contract)")
         self.plant.reset(float(self.params["initial_angle"]))
+        self.lockstep = bool(self.params["lockstep"])
+        if not self.lockstep:  # /clock only in lock-step
+            self.publishes = tuple(p for p in type(self).publishes if p.topic != "/clock")
+        if self.params["diagnostics_period"] <= 0:
+            self.publishes = tuple(p for p in self.publishes if p.topic != "/diagnostics")
+        self.period_ns = int(round(self.rig.dt * 1e9))
         self.voltage = 0.0
-        self.last_ns: int | None = None
+        self.switches: list[tuple[int, float]] = []  # (offset ns into the current period, volts)
+        self.t_plant: int | None = None  # the plant's sample time (stamp of the last truth), ns
+        self.last_tick: int | None = None  # node clock at that tick
+        self.samples = 0
+        self.overruns = 0
+        self.clock_jumps = 0
+        self.lockstep_timeouts = 0
+        self.waiting_since: int | None = None
+        self.last_diag: int | None = None
+        self.first_now: int | None = None
 
     @property
     def period(self) -> float:
-        return self.rig.dt
+        return self.params["lockstep_timeout"] if self.lockstep else self.rig.dt
 
-    def on_message(self, topic: str, msg: Any, now: int) -> Publish:
-        v = motor_command_values(msg).voltage
-        self.voltage = v if math.isfinite(v) else 0.0
-        return []
+    # -- physics ------------------------------------------------------------------
+    def _advance(self, n: int) -> None:
+        """Advance ``n`` whole periods, switching the voltage at the recorded offsets."""
+        total = n * self.period_ns
+        pos = 0
+        for off, v in self.switches:
+            off = min(total, max(0, off))
+            if off > pos:
+                self.plant.advance(self.voltage, (off - pos) * 1e-9)
+                pos = off
+            self.voltage = v
+        self.switches.clear()
+        while pos < total:  # the rest in whole periods (a first partial one, then whole ones)
+            step = self.period_ns - (pos % self.period_ns)
+            self.plant.advance(self.voltage, step * 1e-9)
+            pos += step
 
-    def on_timer(self, now: int) -> Publish:
-        if self.last_ns is not None:
-            self.plant.advance(self.voltage, (now - self.last_ns) * 1e-9)
-        self.last_ns = now
+    def _truth(self) -> Publish:
         o = dict(self.plant.outputs())
         if hasattr(self.plant, "hub_rate"):
             o["hub_rate"] = self.plant.hub_rate
         if hasattr(self.plant, "is_stuck"):
             o["hub_stuck"] = self.plant.is_stuck()
-        msg = plant_truth_from_outputs(now, o)
-        return [("plant/truth", msg)]
+        self.samples += 1
+        out: Publish = [("plant/truth", M.plant_truth_from_outputs(self.t_plant, o))]
+        if self.lockstep:
+            out.insert(0, ("/clock", M.clock(self.t_plant)))
+        return out
+
+    # -- callbacks ----------------------------------------------------------------------
+    def on_message(self, topic: str, msg: Any, now: int) -> Publish:
+        c = M.motor_command_values(msg)
+        v = c.voltage if math.isfinite(c.voltage) else 0.0
+        if self.lockstep:
+            if self.t_plant is None or c.stamp_ns != self.t_plant:
+                self.switches = [(0, v)]  # a stray command (e.g. the watchdog's 0 V): held from the next period
+                return []
+            self.switches = [(0, v)]
+            return self._lockstep_next(now)
+        offset = 0 if self.last_tick is None else now - self.last_tick
+        self.switches.append((int(round(offset / _QUANTUM_NS)) * _QUANTUM_NS, v))
+        return []
+
+    def _lockstep_next(self, now: int) -> Publish:
+        self._advance(1)
+        self.t_plant += self.period_ns
+        self.waiting_since = now
+        return self._truth() + self._diag(now)
+
+    def on_timer(self, now: int) -> Publish:
+        if self.first_now is None:
+            self.first_now = now
+        if self.t_plant is None and now - self.first_now < self.params["start_delay"] * 1e9:
+            return []
+        if self.lockstep:
+            if self.t_plant is None:  # the first sample, one period after the start (as in hubbeam sim)
+                self.t_plant = self.period_ns
+                self.waiting_since = now
+                return self._truth()
+            if now - self.waiting_since >= self.params["lockstep_timeout"] * 1e9 - 1:
+                self.lockstep_timeouts += 1
+                return self._lockstep_next(now)
+            return []
+        if self.t_plant is None:
+            self.t_plant, self.last_tick = now, now
+            return self._truth() + self._diag(now)
+        raw = (now - self.last_tick) / self.period_ns
+        n = int(round(raw))
+        if n < 1:
+            n = 1
+            if raw < 0:
+                self.clock_jumps += 1  # the clock stepped back: one period
+        elif n > self.params["max_catch_up"]:
+            self.clock_jumps += 1
+            n = 1
+        elif n > 1:
+            self.overruns += n - 1
+        # switches were recorded relative to the last tick; the period(s) start there
+        self._advance(n)
+        self.t_plant += n * self.period_ns
+        self.last_tick = now
+        return self._truth() + self._diag(now)
+
+    def _diag(self, now: int) -> Publish:
+        per = self.params["diagnostics_period"]
+        if per <= 0 or (self.last_diag is not None and now - self.last_diag < per * 1e9 - 1):
+            return []
+        self.last_diag = now
+        vals = {"samples": self.samples, "overruns": self.overruns, "clock_jumps": self.clock_jumps,
+                "lockstep_timeouts": self.lockstep_timeouts, "mode": "lockstep" if self.lockstep else "real time"}
+        level = "warn" if (self.overruns or self.clock_jumps or self.lockstep_timeouts) else "ok"
+        return [("/diagnostics", M.diagnostic_array(self.t_plant, [("hubbeam: plant_sim", level, "simulating", vals, "hubbeam")]))]
 
 
 def main(args=None) -> int:

@@ -29,9 +29,9 @@ class PsdDriver(SensorDriver):
         x, y, ok = self.psd.read(truth.spot_x, truth.spot_y)
         return [("psd", psd_spot(stamp_ns, x, y, ok))]
 
-    def passthrough(self, stamp_ns: int, values: Mapping[str, Any]) -> Publish:
-        ok = bool(values["in_range"])
-        x, y = (float(values["x"]), float(values["y"])) if ok else (math.nan, math.nan)
+    def passthrough(self, stamp_ns: int, values: Any) -> Publish:
+        ok = bool(values.psd_in_range)
+        x, y = (float(values.psd_x), float(values.psd_y)) if ok else (math.nan, math.nan)
         return [("psd", psd_spot(stamp_ns, x, y, ok))]
 
 

@@ -28,7 +28,7 @@ class StrainDriver(SensorDriver):
         return [("strain", strain_gauges(stamp_ns, a, b))]
 
     def passthrough(self, stamp_ns: int, values: Mapping[str, Any]) -> Publish:
-        return [("strain", strain_gauges(stamp_ns, float(values["strain_a"]), float(values["strain_b"])))]
+        return [("strain", strain_gauges(stamp_ns, float(values.strain_a), float(values.strain_b)))]
 
 
 def main(args=None) -> int:

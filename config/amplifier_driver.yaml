@@ -1,0 +1,11 @@
+# Parameters of the amplifier_driver node: the only writer of the DAC.
+# What each value means (type, range, unit): hubbeam_ros.nodes.amplifier_driver.PARAMS.
+# The voltage limit is the rig's (config/rig.yaml, motor.voltage_limit).
+/**/amplifier_driver:
+  ros__parameters:
+    sink: topic            # 'topic' in simulation; MODULE:FACTORY[,key=value...] of the DAC on the bench
+    command_deadline: 0.02 # s: a command older than this becomes 0 V at the amplifier
+    watchdog_period: 0.005 # s between checks of the command age
+    slew_limit: 0.0        # V/s, 0: none (the fine stage's micro-step pulses need full steps)
+    diagnostics_period: 1.0
+    rig_file: ""

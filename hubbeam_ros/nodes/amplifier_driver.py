@@ -1,0 +1,125 @@
+"""Node ``amplifier_driver``: the only writer of the amplifier's DAC.
+
+It applies each ``motor/cmd`` (the supervisor's command) to the DAC, after
+enforcing the amplifier's voltage limit (``rig.yaml``: ``drive.v_max``) and,
+when set, a slew limit; and it is the graph's last line of safety: when the
+newest command is older than ``command_deadline`` (the supervisor died, hung,
+or its messages stopped), it writes 0 V and says so on ``/diagnostics``,
+until commands come again. A non-finite command is refused (0 V, counted).
+
+What it writes is published on ``amplifier/applied`` (MotorCommand, stamped
+with the command's sample stamp; the watchdog's 0 V with the node clock), so
+a bag records what really reached the amplifier.
+
+``sink`` names the DAC: ``topic`` in simulation (the ``plant_sim`` node
+applies ``amplifier/applied`` to the stand-in), or a hardware spec
+``MODULE:FACTORY[,key=value...]`` whose object has ``write(volts)``
+(:mod:`hubbeam_ros.nodes._hardware`; the simulated DAQ is
+``hubbeam_ros.rig.sim_daq:make_sim_daq``). So the simulated and the bench
+graphs differ only in their sources and sinks.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, Mapping
+
+from ..parameters import ParamSpec
+from . import messages as M
+from ._hardware import open_hardware
+from .base import NodeComponent, Port, Publish, QOS_RELIABLE, rig_for
+
+PARAMS = (
+    ParamSpec("sink", "str", "the DAC: 'topic' (simulation: plant_sim applies amplifier/applied) or "
+              "MODULE:FACTORY[,key=value...] of the hardware, write(volts)", read_only=True),
+    ParamSpec("command_deadline", "float", "write 0 V when the newest command is older than this", 0.002, 1.0, unit="s"),
+    ParamSpec("watchdog_period", "float", "how often the command age is checked", 0.001, 0.1, unit="s"),
+    ParamSpec("slew_limit", "float", "largest change of the written voltage per second (0: none)", 0.0, 1e7, unit="V/s"),
+    ParamSpec("diagnostics_period", "float", "period of the amplifier's /diagnostics", 0.01, 60.0, unit="s"),
+    ParamSpec("rig_file", "str", "rig YAML; empty for the package's config/rig.yaml", read_only=True),
+)
+
+
+class AmplifierDriver(NodeComponent):
+    node_name = "amplifier_driver"
+    subscribes = (Port("motor/cmd", M.MOTOR_COMMAND, QOS_RELIABLE),)
+    publishes = (
+        Port("amplifier/applied", M.MOTOR_COMMAND, QOS_RELIABLE),
+        Port("/diagnostics", M.DIAGNOSTIC_ARRAY, QOS_RELIABLE),
+    )
+    parameters = PARAMS
+    period_param = "watchdog_period"
+
+    def __init__(self, overrides: Mapping[str, Any] | None = None) -> None:
+        super().__init__(overrides)
+        self.rig = rig_for(self.params)
+        sink = self.params["sink"]
+        self.hw = None if sink == "topic" else open_hardware(sink, self.rig.to_dict(), "sink")
+        self.v = 0.0
+        self.last_rx: int | None = None
+        self.last_write: int | None = None
+        self.timed_out = False
+        self.commands = 0
+        self.limited = 0
+        self.refused = 0
+        self.deadline_trips = 0
+        self.last_diag: int | None = None
+
+    def _write(self, stamp: int, v: float, now: int) -> Publish:
+        slew = self.params["slew_limit"]
+        if slew > 0 and self.last_write is not None:
+            dv = slew * max(now - self.last_write, 0) * 1e-9
+            if abs(v - self.v) > dv:
+                v = self.v + math.copysign(dv, v - self.v)
+                self.limited += 1
+        self.v = v
+        self.last_write = now
+        if self.hw is not None:
+            self.hw.write(v)
+        return [("amplifier/applied", M.motor_command(stamp, v))]
+
+    def on_message(self, topic: str, msg: Any, now: int) -> Publish:
+        c = M.motor_command_values(msg)
+        self.commands += 1
+        self.last_rx = now
+        self.timed_out = False
+        v = float(c.voltage)
+        if not math.isfinite(v):
+            self.refused += 1
+            v = 0.0
+        lim = self.rig.v_max
+        if abs(v) > lim:
+            self.limited += 1
+            v = math.copysign(lim, v)
+        return self._write(c.stamp_ns, v, now)
+
+    def on_timer(self, now: int) -> Publish:
+        out: Publish = []
+        dl = self.params["command_deadline"] * 1e9
+        if self.last_rx is not None and not self.timed_out and now - self.last_rx > dl:
+            self.timed_out = True
+            self.deadline_trips += 1
+            self.last_write = None  # 0 V at once, whatever the slew limit
+            out += self._write(now, 0.0, now)
+        if self.last_diag is None or now - self.last_diag >= self.params["diagnostics_period"] * 1e9 - 1:
+            self.last_diag = now
+            age = (now - self.last_rx) * 1e-9 if self.last_rx is not None else math.inf
+            level = "error" if self.timed_out else "ok"
+            text = (f"no command for {age:.3f} s (deadline {self.params['command_deadline']:g} s): 0 V"
+                    if self.timed_out else ("waiting for the first command" if self.last_rx is None else "applying"))
+            vals = {"voltage": f"{self.v:.4f}", "commands": self.commands, "limited": self.limited,
+                    "refused_non_finite": self.refused, "deadline_trips": self.deadline_trips,
+                    "sink": self.params["sink"]}
+            out.append(("/diagnostics", M.diagnostic_array(now, [("hubbeam: amplifier", level, text, vals, "hubbeam")])))
+        return out
+
+
+def main(args=None) -> int:
+    from ..runtime.rclpy_binding import run_component
+
+    return run_component(AmplifierDriver, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
