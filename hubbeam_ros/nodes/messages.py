@@ -29,8 +29,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Mapping, NamedTuple
 
 import numpy as np
-from rosbags.interfaces import Nodetype
-from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
+
+# rosbags is imported where the typestore is built (_parse, build_typestore), not
+# here: node modules import without it (fast, and the rclpy binding can say what
+# to do when the Python running a node lacks it).
 
 from ..errors import InterfaceError, MsgDefsNotFoundError
 
@@ -167,7 +169,7 @@ MSG_DEFS_ENV = "HUBBEAM_MSG_DEFS"
 # service halves, as in std_srvs/srv/Trigger.srv.
 _TRIGGER_SRV_TEXT = "---\nbool success   # indicate successful run of triggered service\nstring message # informational, e.g. for error messages\n"
 
-_EMPTY_FIELD = ("structure_needs_at_least_one_member", (Nodetype.BASE, ("uint8", 0)))
+_EMPTY_MEMBER = "structure_needs_at_least_one_member"  # rosidl: (Nodetype.BASE, ("uint8", 0))
 _SRV_SEPARATOR = re.compile(r"^---[ \t]*$", re.MULTILINE)
 _NS = 1_000_000_000
 
@@ -231,6 +233,9 @@ def msg_defs_dir() -> Path:
 # -- typestore -------------------------------------------------------------------
 def _parse(text: str, name: str, origin: str) -> Typesdict:
     """Parse one message definition; ``name`` may be a ``pkg/srv/X_Request`` half."""
+    from rosbags.interfaces import Nodetype
+    from rosbags.typesys import TypesysError, get_types_from_msg
+
     pkg, kind, short = name.split("/")
     parse_name = f"{pkg}/msg/{short}"  # rosbags normalizes 'srv' away; rename after
     try:
@@ -239,7 +244,7 @@ def _parse(text: str, name: str, origin: str) -> Typesdict:
         raise InterfaceError(f"cannot parse {origin} as {name}: {exc}") from None
     consts, fields = types.pop(parse_name)
     if not fields:  # rosidl gives empty structures one uint8 member
-        fields = [_EMPTY_FIELD]
+        fields = [(_EMPTY_MEMBER, (Nodetype.BASE, ("uint8", 0)))]
     types[name] = (consts, fields)
     return types
 
@@ -284,7 +289,12 @@ def interface_types(msg_defs: Path | str | None = None) -> Typesdict:
 
 
 def build_typestore(msg_defs: Path | str | None = None) -> Typestore:
-    """A new typestore: ROS 2 Jazzy plus :func:`interface_types` (uncached)."""
+    """A new typestore: ROS 2 Jazzy plus :func:`interface_types` (uncached).
+
+    Raises ImportError (``name == 'rosbags'``) when rosbags is not installed.
+    """
+    from rosbags.typesys import Stores, TypesysError, get_typestore
+
     store = get_typestore(Stores.ROS2_JAZZY)
     try:
         store.register(interface_types(msg_defs))
