@@ -294,15 +294,16 @@ def test_write_errors(tmp_path):
 
 
 def test_exception_aborts_the_bag(tmp_path):
+    """An exception finishes the bag with what was recorded, marked interrupted (issue 8: loses nothing)."""
     path = tmp_path / "aborted"
     with pytest.raises(RuntimeError):
         with B.BagWriter(path) as bag:
             bag.add_topic("/hubbeam/strain", M.STRAIN_GAUGES)
             bag.write("/hubbeam/strain", M.strain_gauges(1, 0.5, 0.25), 1)
             raise RuntimeError("node crashed")
-    assert not (path / "metadata.yaml").exists()
-    with pytest.raises(NotABagError):
-        B.read_bag(path)
+    data = B.read_bag(path)
+    assert data["strain"]["strain_a"].tolist() == [0.5]
+    assert any("interrupted (RuntimeError: node crashed)" in w for w in data.warnings)
 
 
 def test_stamp_and_t_for_types_without_header(tmp_path):

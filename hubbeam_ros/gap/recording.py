@@ -20,6 +20,7 @@ Sources:
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
@@ -183,6 +184,23 @@ def recording_from_bag(path: str | Path, namespace: str = "/hubbeam", min_durati
     sb = _align(st.stamp_ns, t0, dt_ns, n, st["strain_b"].astype(float))
     px = _align(psd.stamp_ns, t0, dt_ns, n, psd["x"].astype(float))
     pv = _align(psd.stamp_ns, t0, dt_ns, n, psd["in_range"].astype(bool), fill=False)
+    notes = list(bag.warnings)
+    # A damaged bag (a chunk skipped, a cut) leaves holes on the time line: diagnose the
+    # longest stretch without one, and say so.
+    lo, hi, holes = _longest_whole_stretch(np.isfinite(volt) & np.isfinite(encv) & np.isfinite(sa) & np.isfinite(sb),
+                                           MAX_HOLE)
+    if holes:
+        ms = dt_ns * 1e-9
+        where = ", ".join(f"{a * ms:.3f} to {b * ms:.3f} s" for a, b in holes[:5]) + (" ..." if len(holes) > 5 else "")
+        note = (f"{path}: the recorded data has {len(holes)} hole(s) longer than {MAX_HOLE} samples (t = {where}); "
+                f"using the longest whole stretch, t = {lo * ms:.3f} to {hi * ms:.3f} s ({(hi - lo) * ms:.2f} s)")
+        notes.append(note)
+        logging.getLogger("hubbeam_ros.gap").warning("warning: %s", note)
+        t0 = t0 + int(round(lo * dt_ns))
+        n = hi - lo
+        volt, encv, sa, sb, px, pv = (a[lo:hi].copy() for a in (volt, encv, sa, sb, px, pv))
+        if n < 2:
+            raise TooShortError(f"bag {path}: no stretch of two samples without a hole; " + "; ".join(notes))
     # fill isolated gaps (a dropped message) by holding the previous value; report many
     for name, a in (("motor/cmd", volt), ("encoder", encv), ("strain", sa), ("strain", sb)):
         bad = ~np.isfinite(a)
@@ -200,9 +218,39 @@ def recording_from_bag(path: str | Path, namespace: str = "/hubbeam", min_durati
         psd_x=px,
         psd_valid=pv,
         source=str(path),
-        meta={"storage": bag.storage, "namespace": bag.namespace},
+        meta={"storage": bag.storage, "namespace": bag.namespace, "warnings": notes},
     )
-    return rec.check(min_duration)
+    try:
+        return rec.check(min_duration)
+    except TooShortError as exc:
+        if notes:  # say why it is short: the bag is damaged or was cut
+            raise TooShortError(f"{exc} ({'; '.join(notes)})") from None
+        raise
+
+
+#: Longest run of missing samples (a dropped message or a few) that is filled by holding
+#: the previous value; a longer one (a damaged chunk, a cut) splits the recording.
+MAX_HOLE = 20
+
+
+def _longest_whole_stretch(ok: np.ndarray, max_hole: int) -> tuple[int, int, list[tuple[int, int]]]:
+    """``(lo, hi, holes)``: the longest index range ``[lo, hi)`` with no run of more than
+    ``max_hole`` missing samples (``~ok``) inside it, trimmed to start and end on a good sample;
+    the holes (runs longer than ``max_hole``) as ``(start, stop)``."""
+    n = len(ok)
+    bad = ~ok
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], bad.astype(np.int8), [0]))))
+    runs = edges.reshape(-1, 2)  # [start, stop) of each missing run
+    holes = [(int(a), int(b)) for a, b in runs if b - a > max_hole]
+    if not holes:
+        return 0, n, []
+    cuts = [0] + [x for h in holes for x in h] + [n]
+    segs = [(cuts[i], cuts[i + 1]) for i in range(0, len(cuts), 2)]
+    lo, hi = max(segs, key=lambda ab: ab[1] - ab[0])
+    good = np.flatnonzero(ok[lo:hi])
+    if len(good):
+        lo, hi = lo + int(good[0]), lo + int(good[-1]) + 1
+    return lo, hi, holes
 
 
 def recording_from_outputs(

@@ -39,6 +39,7 @@ flat types are decoded column-wise by
 from __future__ import annotations
 
 import functools
+import logging
 import shutil
 import struct
 from dataclasses import dataclass, field
@@ -58,12 +59,14 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import CompressionMode, Reader, ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 
 from ..nodes import messages as M
 from .cdr import cdr_serializer, decode_columns
 from ..errors import (
+    BagDamagedError,
     BagError,
     BagExistsError,
     BagNotFoundError,
@@ -74,7 +77,8 @@ from ..errors import (
     TopicNotFoundError,
     TopicTypeError,
 )
-from .mcap import McapStorage, mcap_scan
+from .mcap import Damage, McapStorage, mcap_read, mcap_scan
+from .mcap import _Unsupported as _McapUnsupported
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -143,15 +147,49 @@ QOS_PROFILES: Mapping[str, Qos] = {
 # =============================================================================
 # BagWriter
 # =============================================================================
+class _Sqlite3Storage(Sqlite3Writer):
+    """rosbags' sqlite3 storage, committing once per second of record time (and after
+    each topic) instead of once at close: a recording killed mid-write keeps all but
+    its last second."""
+
+    COMMIT_NS = 1_000_000_000
+
+    def __init__(self, path: Path, compression: CompressionMode) -> None:
+        super().__init__(path, compression)
+        self._last_commit: int | None = None
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        super().add_connection(connection, offered_qos_profiles)
+        self.conn.commit()
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        super().write(connection, timestamp, data)
+        last = self._last_commit
+        if last is None:
+            self._last_commit = timestamp
+        elif abs(timestamp - last) >= self.COMMIT_NS:
+            self.conn.commit()
+            self._last_commit = timestamp
+
+
 class _Rosbag2Writer(Writer):
-    """rosbags' Writer with :class:`~hubbeam_ros.runtime.mcap.McapStorage` for MCAP."""
+    """rosbags' Writer with :class:`~hubbeam_ros.runtime.mcap.McapStorage` for MCAP and
+    :class:`_Sqlite3Storage` for sqlite3."""
 
     def __init__(self, path: Path, *, storage_plugin: StoragePlugin, chunk_compression: str) -> None:
         super().__init__(path, version=9, storage_plugin=storage_plugin)
         self.STORAGE_PLUGINS = {  # type: ignore[misc]
             **Writer.STORAGE_PLUGINS,
             StoragePlugin.MCAP: functools.partial(McapStorage, chunk_compression=chunk_compression),
+            StoragePlugin.SQLITE3: _Sqlite3Storage,
         }
+
+
+#: custom_data key of the metadata.yaml written at open: the bag is being recorded
+#: (or its recorder was killed); close() rewrites metadata.yaml without it.
+STATE_KEY = "hubbeam.state"
+#: custom_data key set by :meth:`BagWriter.abort`: why the recording stopped early.
+INTERRUPTED_KEY = "hubbeam.interrupted"
 
 
 _BAG_ARTEFACTS = (".mcap", ".db3", ".db3-shm", ".db3-wal", ".db3-journal", ".zstd", ".tmp")
@@ -196,8 +234,14 @@ class BagWriter:
     custom_data : mapping of str to str, optional
         Stored in metadata.yaml ``custom_data``.
 
-    Use as a context manager; on an exception the bag is aborted (no
-    metadata.yaml is written)::
+    A bag survives its recorder: metadata.yaml is written at open (marked
+    ``hubbeam.state: recording``) and rewritten at close; MCAP chunks are
+    flushed as they are closed (at most 1 s of record time each) and sqlite3
+    commits once per second of record time, so a recording killed mid-write
+    (SIGKILL) reads up to about a second before the cut (:func:`read_bag`
+    scans a bag that was not closed). On an exception (Ctrl-C included) the
+    bag is finished with what was recorded and marked ``hubbeam.interrupted``
+    (:meth:`abort`). Use as a context manager::
 
         with BagWriter('out/run1') as bag:
             bag.add_topic('/hubbeam/strain', STRAIN_GAUGES, qos='sensor')
@@ -247,6 +291,7 @@ class BagWriter:
         except WriterError as exc:
             raise BagWriteError(f"cannot open bag {self.path}: {exc}") from None
         self._writer = writer
+        self._write_open_metadata()
         # Write straight to the storage when rosbags' Writer keeps the
         # bookkeeping this module knows (rosbags 0.10.9 ... 0.11.x).
         self._direct = all(hasattr(writer, a) for a in ("storage", "counts", "min_timestamp", "max_timestamp")) and (
@@ -263,17 +308,72 @@ class BagWriter:
         self._closed = True
         writer.close()
 
-    def abort(self) -> None:
-        """Stop without writing metadata.yaml (the bag stays unreadable)."""
+    def abort(self, reason: str = "the recording was interrupted before it was closed") -> None:
+        """Stop early, keeping what was recorded: the storage is finished and metadata.yaml
+        written, with ``custom_data['hubbeam.interrupted'] = reason`` (readers warn about it).
+        If the storage cannot be finished, the file is left as it is (it reads up to its last
+        flushed chunk or commit, as after a SIGKILL)."""
         if self._writer is None:
             return
         writer, self._writer = self._writer, None
         self._topics.clear()
         self._closed = True
-        storage = writer.storage
-        writer.storage = None
-        if storage is not None:
-            storage.abort() if hasattr(storage, "abort") else None
+        try:
+            writer.set_custom_data(INTERRUPTED_KEY, str(reason)[:500] or "interrupted")
+            writer.close()
+        except Exception:  # noqa: BLE001 - a broken storage: leave what reached the file
+            storage = writer.storage
+            writer.storage = None
+            if storage is not None and hasattr(storage, "abort"):
+                try:
+                    storage.abort()
+                except Exception:  # noqa: BLE001
+                    pass
+
+    def _write_open_metadata(self) -> None:
+        """metadata.yaml of a bag being recorded: its storage file and topics, no counts yet,
+        ``hubbeam.state: recording``. Rewritten as topics are added; replaced at close."""
+        from rosbags.rosbag2.metadata import dump_qos_v9
+        import yaml
+
+        w = self._writer
+        if w is None:
+            return
+        name = f"{self.path.name}.{'mcap' if self.storage == 'mcap' else 'db3'}"
+        zero = {"nanoseconds": 0}
+        info = {
+            "version": 9,
+            "storage_identifier": self.storage,
+            "relative_file_paths": [name],
+            "duration": zero,
+            "starting_time": {"nanoseconds_since_epoch": 0},
+            "message_count": 0,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": c.topic,
+                        "type": c.msgtype,
+                        "serialization_format": c.ext.serialization_format,  # type: ignore[union-attr]
+                        "offered_qos_profiles": dump_qos_v9(c.ext.offered_qos_profiles),  # type: ignore[union-attr]
+                        "type_description_hash": c.digest,
+                    },
+                    "message_count": 0,
+                }
+                for c in getattr(w, "connections", [])
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": 0}, "duration": zero, "message_count": 0}],
+            "custom_data": {**{str(k): str(v) for k, v in self.custom_data.items()}, STATE_KEY: "recording"},
+            "ros_distro": "rosbags",
+        }
+        meta = self.path / "metadata.yaml"
+        tmp = meta.with_suffix(".yaml.tmp")
+        try:
+            tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False), "utf8")
+            tmp.replace(meta)
+        except OSError as exc:
+            raise BagWriteError(f"cannot write {meta}: {exc}") from None
 
     def __enter__(self) -> BagWriter:
         return self.open()
@@ -282,7 +382,7 @@ class BagWriter:
         if exc_type is None:
             self.close()
         else:
-            self.abort()
+            self.abort(f"{exc_type.__name__}: {exc}" if str(exc) else exc_type.__name__)
 
     # -- topics
     @property
@@ -320,6 +420,7 @@ class BagWriter:
         )
         self._topics[topic] = (conn, self.typestore.types[msgtype], cdr_serializer(msgtype, self.typestore))
         self._qos[topic] = profile
+        self._write_open_metadata()
 
     # -- writing
     def write(self, topic: str, msg: Any, t_ns: int) -> None:
@@ -462,6 +563,8 @@ class BagData:
     end_ns: int  #: latest record time in the bag
     available: dict[str, str]  #: every topic in the bag -> message type
     topics: dict[str, TopicData]  #: the topics read, by full name
+    damage: list[Damage] = field(default_factory=list)  #: damaged regions skipped (file, offset, what)
+    warnings: list[str] = field(default_factory=list)  #: what a reader should be told (damage, interruption)
 
     def resolve(self, name: str) -> str:
         return _resolve(name, self.namespace)
@@ -512,20 +615,21 @@ def _missing(full: str, path: Path, available: Mapping[str, str]) -> TopicNotFou
     return TopicNotFoundError(f"bag {path} has no topic {full}{hint} Topics in the bag: {have}")
 
 
-def _bag_dir(path: Path) -> Path:
+def _bag_dir(path: Path) -> tuple[Path, bool]:
+    """The bag directory of ``path`` and whether it has a metadata.yaml."""
     if not path.exists():
         raise BagNotFoundError(f"bag {path} does not exist")
-    if path.is_file() and (path.parent / "metadata.yaml").is_file():
-        return path.parent  # metadata.yaml or a storage file inside a bag directory
-    if path.is_dir() and not (path / "metadata.yaml").is_file():
-        stores = sorted(p.name for p in path.glob("*") if p.suffix in (".mcap", ".db3"))
-        if stores:
-            raise NotABagError(
-                f"{path} has no metadata.yaml (storage files: {', '.join(stores)}); "
-                f"run 'ros2 bag reindex {path}' to rebuild it"
-            )
-        raise NotABagError(f"{path} is not a rosbag2 directory (no metadata.yaml)")
-    return path
+    if path.is_file():
+        if (path.parent / "metadata.yaml").is_file():
+            return path.parent, True  # metadata.yaml or a storage file inside a bag directory
+        if path.suffix in (".mcap", ".db3"):
+            return path.parent, False
+        raise NotABagError(f"{path} is a file, not a rosbag2 directory (nor its metadata.yaml, .mcap or .db3 file)")
+    if not (path / "metadata.yaml").is_file():
+        if _storage_files(path, None):
+            return path, False
+        raise NotABagError(f"{path} is not a rosbag2 directory (no metadata.yaml and no .mcap or .db3 file)")
+    return path, True
 
 
 def _detect_namespace(available: Mapping[str, str]) -> str:
@@ -613,6 +717,15 @@ def read_bag(
     check_types : bool
         Check topics listed in :data:`EXPECTED_TYPES` have their expected type.
 
+    Damaged and unfinished bags read as far as they can: a bag without
+    metadata.yaml, or one whose recorder was killed (``hubbeam.state:
+    recording``), or one rosbags cannot open, is read by scanning its storage
+    files (MCAP records in file order; sqlite3 through sqlite, else page by
+    page), as ``ros2 bag reindex`` would; MCAP chunks that fail to decompress
+    or their CRC are skipped. Each damaged region is logged once as a
+    warning (logger ``hubbeam_ros.bag``: ``warning: bag FILE: offset N: what``)
+    and listed in ``BagData.damage``/``BagData.warnings``.
+
     Returns
     -------
     BagData
@@ -621,6 +734,8 @@ def read_bag(
     ------
     BagNotFoundError, NotABagError
         Missing path; not a readable rosbag2 directory.
+    BagDamagedError
+        (a NotABagError) the storage is so damaged that no message could be read.
     TopicNotFoundError
         A requested topic is absent (the message lists the bag's topics).
     TopicTypeError
@@ -628,23 +743,375 @@ def read_bag(
     EmptyTopicError
         A requested topic holds no message.
     """
-    bagdir = _bag_dir(Path(path))
+    bagdir, has_meta = _bag_dir(Path(path))
     base = typestore if typestore is not None else M.typestore()
+    notes: list[str] = []
+    meta: dict | None = None
+    why = None
+    if not has_meta:
+        why = "metadata.yaml is missing"
+    else:
+        meta, problem = _load_metadata(bagdir)
+        custom = (meta or {}).get("custom_data") or {}
+        if problem:
+            why = problem
+        elif isinstance(custom, Mapping) and custom.get(STATE_KEY) == "recording":
+            why = "it was not closed (its recorder was killed, or is still running)"
+        elif isinstance(custom, Mapping) and custom.get(INTERRUPTED_KEY):
+            notes.append(f"{bagdir}: the recording was interrupted ({custom[INTERRUPTED_KEY]}); "
+                         "it holds what was recorded up to then")
+    if why is None:
+        try:
+            reader = Reader(bagdir)
+            reader.open()
+        except (FileNotFoundError, ReaderError) as exc:
+            why = f"it cannot be opened as it is ({exc})"
+        except Exception as exc:  # noqa: BLE001 - a damaged storage raises whatever its library raises
+            why = f"it cannot be opened as it is ({type(exc).__name__}: {exc})"
+        else:
+            try:
+                return _finish(_read(_RosbagsSource(reader, bagdir), bagdir, topics, namespace, base, check_types), notes)
+            except _StorageFailure as exc:
+                why = f"reading it failed part way ({exc})"
+            finally:
+                reader.close()
+    notes.append(f"{bagdir}: {why}; reading its storage files directly")
+    src = _salvage(bagdir, meta)
+    return _finish(_read(src, bagdir, topics, namespace, base, check_types), notes)
+
+
+_log = logging.getLogger("hubbeam_ros.bag")
+_warned: dict[str, None] = {}
+
+
+def _finish(data: BagData, notes: list[str]) -> BagData:
+    """Attach the notes and damage to ``data`` and log each line once per process."""
+    data.warnings = [*notes, *(str(d) for d in data.damage)]
+    for line in data.warnings:
+        if line not in _warned:
+            _warned[line] = None
+            if len(_warned) > 4096:
+                _warned.pop(next(iter(_warned)))
+            _log.warning("warning: bag %s", line)
+    return data
+
+
+def _load_metadata(bagdir: Path) -> tuple[dict | None, str | None]:
+    """(rosbag2_bagfile_information, None) or (None, why it cannot be used)."""
+    import yaml
+
+    mp = bagdir / "metadata.yaml"
     try:
-        reader = Reader(bagdir)
-        reader.open()
-    except FileNotFoundError as exc:
-        raise NotABagError(f"{bagdir} is not a readable bag: {exc}") from None
-    except ReaderError as exc:
-        raise NotABagError(f"{bagdir} is not a readable bag: {exc}") from None
+        doc = yaml.safe_load(mp.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        return None, f"{mp} cannot be read ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        return None, f"{mp} has no rosbag2_bagfile_information"
+    return info, None
+
+
+class _StorageFailure(Exception):
+    """Reading messages through rosbags failed part way (a damaged storage)."""
+
+
+class _RosbagsSource:
+    """A bag opened by rosbags: connections and times from metadata.yaml, messages by scan or rosbags."""
+
+    def __init__(self, reader: Reader, bagdir: Path) -> None:
+        self.reader = reader
+        self.bagdir = bagdir
+        self.connections = list(reader.connections)
+        self.damage: list[Damage] = []
+        self.start = reader.start_time if reader.message_count else 0
+        self.end = reader.end_time - 1 if reader.message_count else 0  # rosbags: "after the latest message"
+
+    def messages(self, wanted: list[str], conns: list[Connection]) -> dict[str, tuple[list[int], list[bytes]]]:
+        per_topic = None
+        files = _mcap_files(self.bagdir) if wanted else None
+        if files:
+            per_topic = mcap_scan(files, set(wanted), self.damage)
+        if per_topic is None:
+            per_topic = {t: ([], []) for t in wanted}
+            if conns:
+                try:
+                    for c, t, raw in self.reader.messages(connections=conns):
+                        lists = per_topic[c.topic]
+                        lists[0].append(t)
+                        lists[1].append(raw)
+                except Exception as exc:  # noqa: BLE001 - sqlite/apsw/zstd errors of a damaged file
+                    raise _StorageFailure(f"{type(exc).__name__}: {exc}") from None
+        return per_topic
+
+
+class _SalvageSource:
+    """A bag read by scanning its storage files (no usable metadata.yaml, unfinished or damaged)."""
+
+    def __init__(self, connections: list[Connection], per_topic: dict[str, tuple[list[int], list[bytes]]],
+                 damage: list[Damage]) -> None:
+        self.connections = connections
+        self.per_topic = per_topic
+        self.damage = damage
+        firsts = [min(rec) for rec, _ in per_topic.values() if rec]
+        lasts = [max(rec) for rec, _ in per_topic.values() if rec]
+        self.start = min(firsts) if firsts else 0
+        self.end = max(lasts) if lasts else 0
+
+    def messages(self, wanted: list[str], conns: list[Connection]) -> dict[str, tuple[list[int], list[bytes]]]:
+        return {t: self.per_topic.get(t, ([], [])) for t in wanted}
+
+
+def _storage_files(bagdir: Path, meta: Mapping[str, Any] | None) -> list[Path]:
+    files: list[Path] = []
+    if meta:
+        files = [bagdir / str(f) for f in meta.get("relative_file_paths") or [] if (bagdir / str(f)).is_file()]
+    if not files:
+        files = sorted(p for p in bagdir.iterdir() if p.is_file() and p.suffix in (".mcap", ".db3"))
+    return files
+
+
+def _connection(cid: int, topic: str, msgtype: str, fmt: str, msgdef: str, ser: str, qos: Any, count: int) -> Connection:
+    from rosbags.interfaces import ConnectionExtRosbag2, MessageDefinition
+    from rosbags.rosbag2.metadata import parse_qos
+
+    form = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}.get(fmt)
     try:
-        return _read(reader, bagdir, topics, namespace, base, check_types)
-    finally:
-        reader.close()
+        profiles = parse_qos(qos) if qos else []
+    except Exception:  # noqa: BLE001 - QoS is informative when reading
+        profiles = []
+    return Connection(
+        id=cid,
+        topic=topic,
+        msgtype=msgtype,
+        msgdef=MessageDefinition(form, msgdef) if form else MessageDefinition(MessageDefinitionFormat.NONE, ""),
+        digest="",
+        msgcount=count,
+        ext=ConnectionExtRosbag2(serialization_format=ser or "cdr", offered_qos_profiles=profiles),
+        owner=None,
+    )
+
+
+def _meta_types(meta: Mapping[str, Any] | None) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for t in (meta or {}).get("topics_with_message_count") or []:
+        try:
+            out[str(t["topic_metadata"]["name"])] = str(t["topic_metadata"]["type"])
+        except (KeyError, TypeError):
+            continue
+    return out
+
+
+def _salvage(bagdir: Path, meta: Mapping[str, Any] | None) -> _SalvageSource:
+    """Read every storage file of ``bagdir`` by scanning it; raise BagDamagedError if nothing is read."""
+    files = _storage_files(bagdir, meta)
+    damage: list[Damage] = []
+    conns: list[Connection] = []
+    per_topic: dict[str, tuple[list[int], list[bytes]]] = {}
+    meta_types = _meta_types(meta)
+    for f in files:
+        try:
+            if f.suffix == ".mcap":
+                got = _salvage_mcap(f, meta_types, damage)
+            elif f.suffix == ".db3":
+                got = _salvage_sqlite(f, meta_types, damage)
+            else:
+                damage.append(Damage(str(f), 0, f"storage {f.suffix} is not MCAP or sqlite3; not read"))
+                continue
+        except NotABagError as exc:
+            damage.append(Damage(str(f), 0, str(exc).replace(f"{f}: ", "").replace(f"{f} ", "")))
+            continue
+        except OSError as exc:
+            damage.append(Damage(str(f), 0, f"cannot be read ({exc})"))
+            continue
+        fconns, fper = got
+        conns.extend(fconns)
+        for t, (rec, raws) in fper.items():
+            lists = per_topic.setdefault(t, ([], []))
+            lists[0].extend(rec)
+            lists[1].extend(raws)
+    if not any(rec for rec, _ in per_topic.values()):
+        what = "; ".join(str(d) for d in damage) or "the storage files hold no message"
+        hint = "" if (bagdir / "metadata.yaml").is_file() else (
+            " (metadata.yaml is missing; hubbeam reads such bags by scanning their storage as 'ros2 bag reindex' does)")
+        names = ", ".join(f.name for f in files) or "none"
+        raise BagDamagedError(f"bag {bagdir}: no message could be read from its storage files ({names}){hint}: {what}",
+                              tuple((d.file, d.offset, d.what) for d in damage))
+    return _SalvageSource(conns, per_topic, damage)
+
+
+def _salvage_mcap(f: Path, meta_types: Mapping[str, str], damage: list[Damage]):
+    try:
+        got = mcap_read(f, None)
+    except _McapUnsupported as exc:
+        raise NotABagError(f"{f}: chunks compressed with {exc}, which this reader cannot decompress") from None
+    damage.extend(got.damage)
+    conns = []
+    per_topic: dict[str, tuple[list[int], list[bytes]]] = {}
+    for cid, (topic, sid, enc, md) in got.channels.items():
+        sch = got.schemas.get(sid)
+        msgtype = sch[0] if sch else meta_types.get(topic)
+        rec, raws = got.messages.get(topic, ([], []))
+        if msgtype is None:
+            if rec:
+                damage.append(Damage(str(f), 0, f"topic {topic}: its schema record is missing and metadata.yaml does "
+                                                f"not name its type; its {got.counts.get(cid, 0)} messages are skipped"))
+            continue
+        conns.append(_connection(cid, topic, msgtype, sch[1] if sch else "", sch[2].decode(errors="replace") if sch else "",
+                                 enc, md.get("offered_qos_profiles", ""), got.counts.get(cid, 0)))
+        per_topic[topic] = (rec, raws)
+    return conns, per_topic
+
+
+def _salvage_sqlite(f: Path, meta_types: Mapping[str, str], damage: list[Damage]):
+    import sqlite3
+
+    try:
+        topics_rows, defs, msgs = _sqlite_query(f)
+    except sqlite3.DatabaseError as exc:
+        topics_rows, defs, msgs, note = _sqlite_pages(f)
+        damage.append(Damage(str(f), note[0], f"sqlite cannot read it ({exc}){note[1]}; "
+                                              f"{len(msgs)} messages recovered by scanning its pages"))
+    names = {tid: (name, typ, ser, qos) for tid, name, typ, ser, qos in topics_rows}
+    per_id: dict[int, tuple[list[int], list[bytes]]] = {}
+    lost: dict[int, int] = {}
+    for tid, ts, data in msgs:
+        if tid not in names:
+            lost[tid] = lost.get(tid, 0) + 1
+            continue
+        lists = per_id.setdefault(tid, ([], []))
+        lists[0].append(int(ts))
+        lists[1].append(bytes(data))
+    if lost:
+        damage.append(Damage(str(f), 0, "messages of topic ids without a topics row "
+                                        f"({', '.join(f'{k}: {v}' for k, v in sorted(lost.items()))}); skipped"))
+    conns = []
+    per_topic: dict[str, tuple[list[int], list[bytes]]] = {}
+    for tid, (name, typ, ser, qos) in names.items():
+        fmt, text = defs.get(typ, ("", ""))
+        rec, raws = per_id.get(tid, ([], []))
+        conns.append(_connection(tid, name, typ, fmt, text, ser, qos, len(rec)))
+        per_topic[name] = (rec, raws)
+    return conns, per_topic
+
+
+def _sqlite_query(f: Path):
+    """topics, message definitions and messages through sqlite (read-only; a hot journal
+    next to the file is rolled back in a temporary copy, never in the bag)."""
+    import sqlite3
+    import tempfile
+
+    journal = f.with_name(f.name + "-journal")
+    with tempfile.TemporaryDirectory(prefix="hubbeam-db3-") as tmp:
+        db = f
+        if journal.is_file() and journal.stat().st_size > 0:
+            db = Path(tmp) / f.name
+            shutil.copyfile(f, db)
+            shutil.copyfile(journal, Path(tmp) / journal.name)
+            conn = sqlite3.connect(str(db))
+        else:
+            conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        try:
+            tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if "topics" not in tables or "messages" not in tables:
+                raise sqlite3.DatabaseError(f"no {'topics' if 'topics' not in tables else 'messages'} table")
+            topics_rows = [tuple(r) for r in conn.execute(
+                "SELECT id, name, type, serialization_format, offered_qos_profiles FROM topics")]
+            defs: dict[str, tuple[str, str]] = {}
+            if "message_definitions" in tables:
+                for typ, enc, text in conn.execute(
+                        "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"):
+                    defs[typ] = (enc, text)
+            msgs = [tuple(r) for r in conn.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id")]
+        finally:
+            conn.close()
+    return topics_rows, defs, msgs
+
+
+def _varint(b: bytes, p: int) -> tuple[int, int]:
+    v = 0
+    for i in range(8):
+        c = b[p + i]
+        v = (v << 7) | (c & 0x7F)
+        if not c & 0x80:
+            return v, p + i + 1
+    return (v << 8) | b[p + 8], p + 9
+
+
+def _sqlite_pages(f: Path):
+    """Recover the rows of a damaged rosbag2 sqlite3 file page by page (table b-tree leaves),
+    as sqlite's ``.recover`` does: (topics, definitions, messages, (offset, note))."""
+    data = f.read_bytes()
+    if not data.startswith(b"SQLite format 3\x00"):
+        raise NotABagError(f"{f} is not an sqlite3 database (no sqlite header)")
+    page = struct.unpack_from(">H", data, 16)[0] or 1
+    page = 65536 if page == 1 else page
+    usable = page - data[20]
+    pages_hdr = struct.unpack_from(">I", data, 28)[0]
+    expected = pages_hdr * page
+    note = (len(data), f"; the file is cut: {len(data)} of {expected} bytes") if len(data) < expected else (0, "")
+    topics: dict[int, tuple] = {}
+    defs: dict[str, tuple[str, str]] = {}
+    msgs: dict[int, tuple[int, int, bytes]] = {}
+    max_local = usable - 35
+    for pg in range((len(data) + page - 1) // page):
+        off = pg * page
+        h = off + (100 if pg == 0 else 0)
+        if h + 8 > len(data) or data[h] != 0x0D:
+            continue
+        ncells = struct.unpack_from(">H", data, h + 3)[0]
+        for i in range(ncells):
+            try:
+                cp = struct.unpack_from(">H", data, h + 8 + 2 * i)[0]
+                p = off + cp
+                plen, p = _varint(data, p)
+                rowid, p = _varint(data, p)
+                if plen > max_local or p + plen > min(off + page, len(data)):
+                    continue  # overflow pages or cut: not recovered
+                rec = data[p : p + plen]
+                hlen, q = _varint(rec, 0)
+                types = []
+                while q < hlen:
+                    t, q = _varint(rec, q)
+                    types.append(t)
+                vals: list[Any] = []
+                q = hlen
+                for t in types:
+                    if t == 0:
+                        vals.append(None)
+                    elif 1 <= t <= 6:
+                        n = (1, 2, 3, 4, 6, 8)[t - 1]
+                        vals.append(int.from_bytes(rec[q : q + n], "big", signed=True))
+                        q += n
+                    elif t == 7:
+                        vals.append(struct.unpack_from(">d", rec, q)[0])
+                        q += 8
+                    elif t in (8, 9):
+                        vals.append(t - 8)
+                    elif t >= 12:
+                        n = (t - 12) // 2 if t % 2 == 0 else (t - 13) // 2
+                        raw = rec[q : q + n]
+                        vals.append(raw if t % 2 == 0 else raw.decode("utf-8", "replace"))
+                        q += n
+                    else:
+                        raise ValueError("reserved serial type")
+                if q > len(rec):
+                    continue
+            except (struct.error, IndexError, ValueError):
+                continue
+            if len(vals) == 4 and vals[0] is None and isinstance(vals[1], int) and isinstance(vals[2], int) \
+                    and isinstance(vals[3], bytes):
+                msgs[rowid] = (vals[1], vals[2], vals[3])
+            elif len(vals) in (5, 6) and vals[0] is None and all(isinstance(v, str) for v in vals[1:]):
+                if len(vals) == 5 and vals[2] in ("ros2msg", "ros2idl", "unknown", ""):
+                    defs[vals[1]] = (vals[2], vals[3])
+                elif vals[3] == "cdr" or len(vals) == 6:
+                    topics[rowid] = (rowid, vals[1], vals[2], vals[3], vals[4])
+    ordered = [msgs[k] for k in sorted(msgs)]
+    return list(topics.values()), defs, ordered, note
 
 
 def _read(
-    reader: Reader,
+    src: Any,
     bagdir: Path,
     topics: Iterable[str] | None,
     namespace: str | None,
@@ -652,7 +1119,7 @@ def _read(
     check_types: bool,
 ) -> BagData:
     by_topic: dict[str, list[Connection]] = {}
-    for c in reader.connections:
+    for c in src.connections:
         by_topic.setdefault(c.topic, []).append(c)
     available: dict[str, str] = {}
     for t, conns in by_topic.items():
@@ -681,19 +1148,13 @@ def _read(
     counts = {t: sum(c.msgcount for c in by_topic[t]) for t in wanted}
     store, _ = _reader_store(conns, base)
 
-    per_topic: dict[str, tuple[list[int], list[bytes]]] | None = None
-    files = _mcap_files(bagdir) if wanted else None
-    if files:
-        per_topic = mcap_scan(files, set(wanted))
-    if per_topic is None:
-        per_topic = {t: ([], []) for t in wanted}
-        if conns:
-            for c, t, raw in reader.messages(connections=conns):
-                lists = per_topic[c.topic]
-                lists[0].append(t)
-                lists[1].append(raw)
-    start = reader.start_time if reader.message_count else 0
-    end = reader.end_time - 1 if reader.message_count else 0  # rosbags: "after the latest message"
+    per_topic = src.messages(wanted, conns)
+    damage = list(src.damage)
+    if wanted and damage and not any(per_topic[t][0] for t in wanted):
+        raise BagDamagedError(
+            f"bag {bagdir}: none of {', '.join(wanted)} could be read: " + "; ".join(str(d) for d in damage),
+            tuple((d.file, d.offset, d.what) for d in damage))
+    start, end = src.start, src.end
 
     out: dict[str, TopicData] = {}
     for full in wanted:
@@ -707,6 +1168,7 @@ def _read(
             raise EmptyTopicError(
                 f"topic {full} [{available[full]}] in bag {bagdir} holds no message"
                 + (f" (metadata counts {counts[full]})" if counts[full] else "")
+                + (f"; the bag is damaged: {'; '.join(str(d) for d in damage)}" if damage else "")
             )
         out[full] = _topic_data(full, available[full], rec_ns, data, store, start)
     return BagData(
@@ -717,6 +1179,7 @@ def _read(
         end_ns=int(end),
         available=available,
         topics=out,
+        damage=damage,
     )
 
 
