@@ -7,10 +7,10 @@ run-time checks as rclpy applies them, publish/subscribe/service between the
 toy node and a probe node in one process, ``use_sim_time`` following
 ``/clock``, and :func:`run_component` start to clean stop.
 
-The wiring tests run in their own context on ROS domain
-``$HUBBEAM_TEST_DOMAIN_ID`` (default 51 + pid % 50, inside the 0..101 range
-safe on Linux), under a per-process namespace, so that they neither see nor
-disturb a graph running on the bench.
+The wiring tests run in their own context on this session's ROS domain
+(``ROS_DOMAIN_ID``, which conftest.py picks free for each pytest session),
+under a per-process namespace, so that they neither see nor disturb a graph
+running on the bench. The nodes as separate processes: test_ros_*_real.py.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ import pytest
 
 from conftest_rclpy import REAL_RCLPY_REASON
 
+if os.environ.get("HUBBEAM_ROS_TESTS_REASON"):
+    pytest.skip(os.environ["HUBBEAM_ROS_TESTS_REASON"], allow_module_level=True)
 try:
     import rclpy
     from rclpy.context import Context
@@ -52,7 +54,7 @@ from hubbeam_ros.runtime import rclpy_binding as rb  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("toy_config")
 NAMESPACE = f"/hubbeam_test_{os.getpid()}"
-DOMAIN_ID = int(os.environ.get("HUBBEAM_TEST_DOMAIN_ID", 51 + os.getpid() % 50))
+DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])  # this session's (conftest.py)
 
 
 @pytest.mark.parametrize("msgtype", sorted(message_samples()))
