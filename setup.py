@@ -50,7 +50,9 @@ setup(
     install_requires=["setuptools"],
     zip_safe=True,
     entry_points={
-        "console_scripts": ["hubbeam = hubbeam_ros.cli:main"]
+        "console_scripts": ["hubbeam = hubbeam_ros.cli:main",
+                            # the graph's 1 kHz path in one process (hubbeam_ros/runtime/rig_host.py)
+                            "rig_host = hubbeam_ros.runtime.rig_host:main"]
         + [f"{name} = hubbeam_ros.nodes.{name}:main" for name in NODES],
     },
 )

@@ -21,6 +21,13 @@
     fault_hub_travel: 0.8         # rad
     sensor_timeout: 0.02          # s without a fresh sample
     coarse_timeout: 20.0          # s in COARSE without a hand-off (0: never)
+    # BRAKE: the loop cannot keep its rate (e.g. every node in its own process on a small PC)
+    loop_window: 0.5              # s over which the sample rate is judged
+    loop_min_rate: 0.7            # brake below 70 % of the nominal 1 kHz
+    brake_gain: 2.0               # V per rad/s of hub rate (encoder), opposing it
+    brake_max_voltage: 3.0        # V
+    brake_rest_rate: 0.002        # rad/s: at rest below this
+    brake_rest_time: 0.5          # s at rest, then FAULT (0 V, latched until reset_fault)
     # node wiring (hubbeam_ros/nodes/supervisor.py)
     status_decimation: 10         # pointing/status every 10 samples (100 Hz) and at each phase change
     diagnostics_period: 1.0       # s between /diagnostics messages

@@ -7,7 +7,57 @@ from dataclasses import dataclass
 from .nodes.graph import graph_nodes as _graph
 from .parameters import param_file
 
-__all__ = ["LaunchNode", "graph_nodes", "record_command", "robot_description"]
+__all__ = ["LaunchNode", "graph_nodes", "record_command", "robot_description", "overrides_file", "LAYOUTS",
+           "sim_overrides", "bench_overrides", "truthy"]
+
+#: Process layouts of the launch files:
+#: ``rig``: the 1 kHz path in one rclpy process (``rig_host``), the default;
+#: ``nodes``: every node its own process, as ``ros2 run`` of each starts them;
+#: ``lockstep`` (simulation only): every node its own process, ``plant_sim`` the clock.
+LAYOUTS = ("rig", "nodes", "lockstep")
+
+
+def truthy(text: str) -> bool:
+    return str(text).strip().lower() in ("true", "1", "yes", "on")
+
+
+def overrides_file(overrides: dict, directory: str | None = None) -> str:
+    """Write per-node parameter overrides as one ROS 2 parameter file; return its path.
+
+    ``{node: {param: value}}`` becomes ``/**/node: {ros__parameters: {...}}``,
+    so each override reaches only its node, also when several nodes share a
+    process (a launch ``parameters=[{...}]`` dict would reach them all).
+    """
+    import tempfile
+
+    import yaml
+
+    doc = {f"/**/{node}": {"ros__parameters": dict(vals)} for node, vals in overrides.items() if vals}
+    fd, path = tempfile.mkstemp(prefix="hubbeam_overrides_", suffix=".yaml", dir=directory)
+    with open(fd, "w") as f:
+        yaml.safe_dump(doc, f, sort_keys=True)
+    return path
+
+
+def sim_overrides(seed: int, initial_angle: float, plant: str, lockstep: bool = False,
+                  start_delay: float = 0.0) -> dict:
+    """The per-node overrides of a simulated run (the same as ``hubbeam sim``'s, plus the layout's)."""
+    o: dict = {
+        "plant_sim": {"seed": int(seed), "initial_angle": float(initial_angle), "plant": plant,
+                      "lockstep": bool(lockstep), "start_delay": float(start_delay)},
+        "encoder_driver": {"seed": int(seed)},
+        "strain_driver": {"seed": int(seed)},
+        "psd_driver": {"seed": int(seed)},
+    }
+    return o
+
+
+def bench_overrides(daq: str, autostart: bool) -> dict:
+    """The bench graph: drivers take the daq node's samples, the amplifier writes the same DAQ."""
+    o: dict = {"daq": {"source": daq}, "amplifier_driver": {"sink": daq}, "supervisor": {"autostart": bool(autostart)}}
+    for d in ("encoder_driver", "strain_driver", "psd_driver"):
+        o[d] = {"source": "daq"}
+    return o
 
 
 @dataclass(frozen=True)

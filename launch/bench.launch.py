@@ -1,52 +1,55 @@
-"""The bench graph under rclpy: DAQ-fed drivers, controllers, supervisor, TF and the URDF.
+"""The bench graph under rclpy: DAQ, drivers, controllers, supervisor, amplifier, URDF + TF.
 
-    ros2 launch hubbeam_ros bench.launch.py daq:=MODULE:FACTORY [namespace:=hubbeam]
-        [autostart:=false] [record:=false] [bag:=bags/bench]
+    ros2 launch hubbeam_ros bench.launch.py daq:=MODULE:FACTORY[,key=value...] [namespace:=hubbeam]
+        [autostart:=false] [record:=false] [bag:=]
 
-No plant stand-in: the drivers read the rig through the DAQ source named by
-``daq`` (see hubbeam_ros/nodes/_sensor_driver.py for the seam), and the
-amplifier takes /<namespace>/motor/cmd. On the bench the supervisor waits
-for the ``point`` service unless ``autostart:=true``. robot_state_publisher publishes the
-URDF (generated from config/rig.yaml) and the hub joint from the encoder's
-JointState; rig_tf_publisher adds the beam deflection frames.
+No plant stand-in: the ``daq`` node reads the rig through the DAQ named by
+``daq`` once per sample (hubbeam_ros/nodes/_hardware.py for the seam), the
+drivers publish its samples, and ``amplifier_driver`` writes the same DAQ's
+DAC. Both use one hardware object, so the 1 kHz path runs in one process
+(``rig_host``). Off the bench, the simulated DAQ runs the stand-in in real
+time behind the same seam:
+``daq:=hubbeam_ros.rig.sim_daq:make_sim_daq,seed=0,initial_angle=0.3``.
+
+On the bench the supervisor waits for the ``point`` service unless
+``autostart:=true``. robot_state_publisher publishes the URDF (generated from
+config/rig.yaml) and the hub joint from the encoder's JointState;
+rig_tf_publisher adds the beam deflection frames.
 """
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
-from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from hubbeam_ros.launch_support import graph_nodes, record_command, robot_description
+from hubbeam_ros.launch_support import bench_overrides, graph_nodes, overrides_file, record_command, robot_description, truthy
+from hubbeam_ros.parameters import param_file
 
 
 def _nodes(context):
-    ns = LaunchConfiguration("namespace").perform(context)
-    daq = LaunchConfiguration("daq").perform(context)
-    autostart = LaunchConfiguration("autostart").perform(context).strip().lower() in ("true", "1", "yes")
-    actions = []
-    for n in graph_nodes(simulated=False):
-        extra = {"source": daq} if n.name.endswith("_driver") else {}
-        if n.name == "supervisor":
-            extra = {"autostart": autostart}
-        actions.append(Node(package="hubbeam_ros", executable=n.executable, name=n.name, namespace=ns,
-                            parameters=n.parameters + [extra], output="screen"))
+    arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
+    ns = arg("namespace")
+    nodes = graph_nodes(simulated=False)
+    ovr = overrides_file(bench_overrides(arg("daq"), truthy(arg("autostart"))))
+    files = [f for n in nodes for f in n.parameters] + [str(param_file("rig_host")), ovr]
+    actions = [Node(package="hubbeam_ros", executable="rig_host", namespace=ns, output="screen",
+                    arguments=["--nodes", ",".join(n.name for n in nodes)], parameters=files)]
     actions.append(Node(package="robot_state_publisher", executable="robot_state_publisher", namespace=ns,
                         parameters=[{"robot_description": robot_description()}],
                         remappings=[("joint_states", "encoder")], output="screen"))
-    actions.append(ExecuteProcess(
-        cmd=record_command(ns, LaunchConfiguration("bag").perform(context)),
-        condition=IfCondition(LaunchConfiguration("record")), output="screen"))
+    if truthy(arg("record")):
+        actions.append(ExecuteProcess(cmd=record_command(ns, arg("bag")), output="screen"))
     return actions
 
 
 def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument("namespace", default_value="hubbeam"),
-        DeclareLaunchArgument("daq", description="DAQ source MODULE:FACTORY for the drivers"),
+        DeclareLaunchArgument("daq", description="the DAQ: MODULE:FACTORY[,key=value...] (simulated: "
+                              "hubbeam_ros.rig.sim_daq:make_sim_daq,seed=0,initial_angle=0.3)"),
         DeclareLaunchArgument("autostart", default_value="false",
                               description="start pointing at launch (default: wait for the point service)"),
         DeclareLaunchArgument("record", default_value="false"),
-        DeclareLaunchArgument("bag", default_value="bags/bench"),
+        DeclareLaunchArgument("bag", default_value="", description="bag directory (default: a new timestamped one)"),
         OpaqueFunction(function=_nodes),
     ])

@@ -1,46 +1,61 @@
-"""The simulated graph under rclpy: plant stand-in, drivers, controllers, supervisor, URDF + TF.
+"""The simulated graph under rclpy: plant stand-in, drivers, controllers, supervisor, amplifier, URDF + TF.
 
-    ros2 launch hubbeam_ros sim.launch.py [namespace:=hubbeam] [seed:=0]
-        [initial_angle:=0.3] [plant:=MODULE:FACTORY] [record:=false] [bag:=bags/sim]
+    ros2 launch hubbeam_ros sim.launch.py [namespace:=hubbeam] [seed:=0] [initial_angle:=0.3]
+        [plant:=MODULE:FACTORY] [layout:=rig|nodes|lockstep] [record:=false] [bag:=]
 
-Every node reads its parameter file from share/hubbeam_ros/config/ and runs
-with use_sim_time false (the stand-in runs in real time here; the embedded
-runtime, `hubbeam sim`, runs the same graph faster than real time).
+Process layouts (hubbeam_ros.launch_support.LAYOUTS):
+
+* ``rig`` (default): the 1 kHz path (plant_sim, the three drivers, both
+  stages, supervisor, amplifier_driver, rig_tf_publisher) in one process,
+  ``rig_host``, as ros2_control runs read / update / write; every topic is
+  still on DDS for the outside world; robot_state_publisher apart. Real time.
+* ``nodes``: every node its own process, as ``ros2 run`` of each starts them.
+  Real time; on a 2-core PC the loop cannot keep 1 kHz this way (the
+  supervisor then says so and brings the rig to rest).
+* ``lockstep``: every node its own process, ``plant_sim`` publishes ``/clock``
+  and waits for each sample's command, the other nodes run on
+  ``use_sim_time``: repeatable, as fast as the graph allows.
+
+Every node reads its parameter file from share/hubbeam_ros/config/; the run's
+settings (seed, initial angle, plant, layout) go to their nodes only, through
+one generated parameter file.
 """
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
-from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from hubbeam_ros.launch_support import graph_nodes, record_command, robot_description
+from hubbeam_ros.launch_support import (LAYOUTS, graph_nodes, overrides_file, record_command, robot_description,
+                                        sim_overrides, truthy)
+from hubbeam_ros.parameters import param_file
 
 
 def _nodes(context):
-    ns = LaunchConfiguration("namespace").perform(context)
-    seed = int(LaunchConfiguration("seed").perform(context))
-    overrides = {
-        "plant_sim": {
-            "seed": seed,
-            "initial_angle": float(LaunchConfiguration("initial_angle").perform(context)),
-            "plant": LaunchConfiguration("plant").perform(context),
-        },
-        "encoder_driver": {"seed": seed},
-        "strain_driver": {"seed": seed},
-        "psd_driver": {"seed": seed},
-    }
-    actions = [
-        Node(package="hubbeam_ros", executable=n.executable, name=n.name, namespace=ns,
-             parameters=n.parameters + [overrides.get(n.name, {})], output="screen")
-        for n in graph_nodes(simulated=True)
-    ]
+    arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
+    ns = arg("namespace")
+    layout = arg("layout")
+    if layout not in LAYOUTS:
+        raise RuntimeError(f"layout:={layout} is not one of {', '.join(LAYOUTS)}")
+    lockstep = layout == "lockstep"
+    ovr = overrides_file(sim_overrides(int(arg("seed")), float(arg("initial_angle")), arg("plant"),
+                                       lockstep=lockstep, start_delay=float(arg("start_delay"))))
+    nodes = graph_nodes(simulated=True)
+    actions = []
+    if layout == "rig":
+        files = [f for n in nodes for f in n.parameters] + [str(param_file("rig_host")), ovr]
+        actions.append(Node(package="hubbeam_ros", executable="rig_host", namespace=ns, output="screen",
+                            arguments=["--nodes", ",".join(n.name for n in nodes)], parameters=files))
+    else:
+        for n in nodes:
+            sim_time = [{"use_sim_time": True}] if lockstep and n.name != "plant_sim" else []
+            actions.append(Node(package="hubbeam_ros", executable=n.executable, name=n.name, namespace=ns,
+                                parameters=n.parameters + [ovr] + sim_time, output="screen"))
     actions.append(Node(package="robot_state_publisher", executable="robot_state_publisher", namespace=ns,
-                        parameters=[{"robot_description": robot_description()}],
+                        parameters=[{"robot_description": robot_description(), "use_sim_time": lockstep}],
                         remappings=[("joint_states", "encoder")], output="screen"))
-    actions.append(ExecuteProcess(
-        cmd=record_command(ns, LaunchConfiguration("bag").perform(context)),
-        condition=IfCondition(LaunchConfiguration("record")), output="screen"))
+    if truthy(arg("record")):
+        actions.append(ExecuteProcess(cmd=record_command(ns, arg("bag")), output="screen"))
     return actions
 
 
@@ -50,7 +65,10 @@ def generate_launch_description():
         DeclareLaunchArgument("seed", default_value="0"),
         DeclareLaunchArgument("initial_angle", default_value="0.3"),
         DeclareLaunchArgument("plant", default_value="hubbeam_ros.rig.standin:make_standin"),
+        DeclareLaunchArgument("layout", default_value="rig", description="rig | nodes | lockstep"),
+        DeclareLaunchArgument("start_delay", default_value="3.0",
+                              description="s the plant waits before its first sample (separate processes connect)"),
         DeclareLaunchArgument("record", default_value="false"),
-        DeclareLaunchArgument("bag", default_value="bags/sim"),
+        DeclareLaunchArgument("bag", default_value="", description="bag directory (default: a new timestamped one)"),
         OpaqueFunction(function=_nodes),
     ])

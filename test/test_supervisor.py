@@ -52,7 +52,7 @@ def _to_fine(rig, params=None):
 def test_parameter_file_and_phase_names():
     vals = node_defaults("supervisor", PARAMS, subset=True)
     assert set(vals) == {p.name for p in PARAMS}
-    assert [p.value for p in Phase] == ["idle", "coarse", "fine", "hold", "fault"]
+    assert [p.value for p in Phase] == ["idle", "coarse", "fine", "hold", "brake", "fault"]
     assert str(Phase.HOLD) == "hold" and Phase.FINE == "fine"
 
 
@@ -261,3 +261,32 @@ def test_on_request_callback(rig):
     sup = Supervisor(rig, on_request=got.append)
     Feed(sup, rig)(1, valid=False)
     assert got and got[0].stage == "coarse" and math.isfinite(got[0].t)
+
+
+def test_a_loop_that_cannot_keep_its_rate_brakes_the_hub_to_rest_then_faults():
+    """Fewer than 70 % of the samples (here one in three) -> BRAKE: the command opposes the hub rate
+    measured by the encoder, never exceeds brake_max_voltage, and once the hub is at rest -> FAULT, 0 V."""
+    from hubbeam_ros.control.supervisor import Phase, Supervisor
+    from hubbeam_ros.rig import load_rig
+
+    rig = load_rig()
+    sup = Supervisor(rig, {"autostart": True})
+    t, theta, omega = 0.0, 0.0, 0.3  # the hub turning at 0.3 rad/s
+    cmds = []
+    for k in range(6000):
+        dt = 1e-3 if k < 1000 else 3e-3  # the loop falls to 333 Hz after 1 s
+        t += dt
+        u = sup.step(t, psd_valid=False, psd_x=None, hub_angle=theta, strain_a=0.0, strain_b=0.0,
+                     coarse_cmd=1.0, fine_cmd=0.0)
+        cmds.append((sup.phase, u))
+        if sup.phase is Phase.BRAKE:  # a crude hub: the brake's torque decelerates it
+            omega += dt * 0.2 * (u - 0.8 * omega) / 0.545
+        theta += omega * dt
+        if sup.phase is Phase.FAULT:
+            break
+    phases = [p for p, _ in cmds]
+    assert phases[999] is Phase.COARSE and Phase.BRAKE in phases
+    braking = [u for p, u in cmds if p is Phase.BRAKE]
+    assert braking[0] < -0.3 and max(abs(u) for u in braking) <= 3.0 + 1e-9  # opposes +0.3 rad/s, bounded
+    assert sup.phase is Phase.FAULT and cmds[-1][1] == 0.0 and abs(omega) < 0.002
+    assert "rest" in sup.status()["fault_reason"]

@@ -15,6 +15,10 @@ Phases (:class:`Phase`)::
     FINE/HOLD --spot lost for lost_samples (or the fine stage falls back)--> COARSE
     any --non-finite command or reading, strain or hub travel beyond limits,
           a sensor silent for sensor_timeout, coarse timeout--> FAULT (0 V)
+    COARSE/FINE/HOLD --fewer than loop_min_rate of the samples over loop_window
+          (the loop cannot keep its rate)--> BRAKE: the hub brought to rest by
+          encoder rate feedback (collocated, so stable at any loop rate), then
+          FAULT (0 V, latched) once at rest for brake_rest_time
     FAULT --reset_fault()--> IDLE;  any but FAULT --stop()--> IDLE
 
 Hand-off COARSE -> FINE has hysteresis: it needs ``handoff_samples``
@@ -73,6 +77,7 @@ class Phase(str, Enum):
     COARSE = "coarse"
     FINE = "fine"
     HOLD = "hold"
+    BRAKE = "brake"
     FAULT = "fault"
 
     def __str__(self) -> str:  # "coarse", not "Phase.COARSE"
@@ -94,6 +99,13 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("fault_hub_travel", "float", "FAULT when |hub angle| exceeds this", 0.01, 10.0, unit="rad"),
     ParamSpec("sensor_timeout", "float", "FAULT when a sensor gives no fresh sample for this long", 0.001, 10.0, unit="s"),
     ParamSpec("coarse_timeout", "float", "FAULT when COARSE has not handed off after this long (0: never)", 0.0, 600.0, unit="s"),
+    ParamSpec("loop_window", "float", "The loop's sample rate is judged over this window", 0.05, 10.0, unit="s"),
+    ParamSpec("loop_min_rate", "float", "BRAKE when fewer than this fraction of the window's samples arrive "
+              "(the loop cannot keep its rate)", 0.0, 1.0),
+    ParamSpec("brake_gain", "float", "BRAKE: command per unit of hub rate (encoder), opposing it", 0.0, 100.0, unit="V s/rad"),
+    ParamSpec("brake_max_voltage", "float", "BRAKE: largest |command|", 0.0, 10.0, unit="V"),
+    ParamSpec("brake_rest_rate", "float", "BRAKE: the hub is at rest below this |rate|", 0.0, 1.0, unit="rad/s"),
+    ParamSpec("brake_rest_time", "float", "BRAKE -> FAULT (0 V, latched) once at rest this long", 0.0, 60.0, unit="s"),
 )
 
 
@@ -174,6 +186,13 @@ class Supervisor:
         self._started = False
         # sensor freshness
         self._fresh = {"encoder": None, "strain": None, "psd": None}
+        # loop health: times of the recent samples; encoder history for the brake's rate estimate
+        from collections import deque
+
+        self._steps: deque[float] = deque()
+        self._enc_hist: deque[tuple[float, float]] = deque()
+        self._rest_since: float | None = None
+        self.loop_rate = float("nan")
         # counters
         self._cap_n = 0
         self._cap_lo = math.inf
@@ -329,6 +348,7 @@ class Supervisor:
         t = float(t)
         if self._t is None:
             self._reset_freshness(t)
+            self._first_t = t
         self._t = t
         p = self.params
         r = self.rig
@@ -342,8 +362,9 @@ class Supervisor:
             self._fresh["psd"] = t
             self._psd_valid = bool(psd_valid)
             self._psd_x = float(psd_x) if (psd_valid and psd_x is not None) else float("nan")
+        self._loop_health(t, hub_angle)
         # --- operator commands
-        if self._pending_cmd is not None and self._phase is not Phase.FAULT:
+        if self._pending_cmd is not None and self._phase not in (Phase.FAULT, Phase.BRAKE):
             cmd, arg = self._pending_cmd
             self._pending_cmd = None
             if cmd == "point":
@@ -366,6 +387,10 @@ class Supervisor:
             if why:
                 self._fault_reason = why
                 self._go(t, Phase.FAULT, why)
+        # --- the loop cannot keep its rate: bring the rig to rest
+        if self._phase in (Phase.COARSE, Phase.FINE, Phase.HOLD) and self._degraded(t):
+            self._go(t, Phase.BRAKE, f"the loop keeps {self.loop_rate:.0f} Hz of {1.0 / self.rig.dt:.0f} Hz over "
+                                     f"{p['loop_window']:g} s: braking the hub to rest")
         # --- phase logic
         ph = self._phase
         if ph is Phase.COARSE:
@@ -376,6 +401,8 @@ class Supervisor:
         entered = bool(self.transitions) and self.transitions[-1][0] == t
         if self._phase in (Phase.IDLE, Phase.FAULT):
             u = 0.0
+        elif self._phase is Phase.BRAKE:
+            u = self._brake(t)
         elif entered:
             u = self._u_last  # the new stage drives from the next sample
         elif self._phase is Phase.COARSE:
@@ -387,6 +414,51 @@ class Supervisor:
         return u
 
     # -- internals ---------------------------------------------------------------------------
+    def _loop_health(self, t: float, hub_angle: Any) -> None:
+        w = self.params["loop_window"]
+        st = self._steps
+        st.append(t)
+        while st and st[0] <= t - w:
+            st.popleft()
+        self.loop_rate = len(st) / w
+        if hub_angle is not None and _finite(hub_angle):
+            h = self._enc_hist
+            h.append((t, float(hub_angle)))
+            while len(h) > 2 and h[1][0] <= t - 0.05:
+                h.popleft()
+
+    def _degraded(self, t: float) -> bool:
+        """Fewer samples than ``loop_min_rate`` of the nominal over a whole window since the run began."""
+        p = self.params
+        if p["loop_min_rate"] <= 0 or t - self._first_t < p["loop_window"] or t - self._since < p["loop_window"]:
+            return False
+        return self.loop_rate < p["loop_min_rate"] / self.rig.dt
+
+    def hub_rate_estimate(self) -> float:
+        """Hub rate from the encoder over the last >= 20 ms (rad/s), NaN with too little history."""
+        h = self._enc_hist
+        if len(h) < 2 or h[-1][0] - h[0][0] < 0.02 - 1e-9:
+            return float("nan")
+        return (h[-1][1] - h[0][1]) / (h[-1][0] - h[0][0])
+
+    def _brake(self, t: float) -> float:
+        p = self.params
+        w = self.hub_rate_estimate()
+        if not _finite(w):
+            return 0.0
+        if abs(w) < p["brake_rest_rate"]:
+            if self._rest_since is None:
+                self._rest_since = t
+            if t - self._rest_since >= p["brake_rest_time"]:
+                why = f"brought to rest after the loop fell to {self.loop_rate:.0f} Hz; reset_fault() to go on"
+                self._fault_reason = why
+                self._go(t, Phase.FAULT, why)
+                return 0.0
+        else:
+            self._rest_since = None
+        lim = p["brake_max_voltage"]
+        return max(-lim, min(lim, -p["brake_gain"] * w))
+
     def _reset_freshness(self, t: float) -> None:
         for k in self._fresh:
             self._fresh[k] = t

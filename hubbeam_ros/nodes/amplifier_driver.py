@@ -28,7 +28,7 @@ from typing import Any, Mapping
 from ..parameters import ParamSpec
 from . import messages as M
 from ._hardware import open_hardware
-from .base import NodeComponent, Port, Publish, QOS_RELIABLE, rig_for
+from .base import AgeStats, NodeComponent, Port, Publish, QOS_RELIABLE, rig_for
 
 PARAMS = (
     ParamSpec("sink", "str", "the DAC: 'topic' (simulation: plant_sim applies amplifier/applied) or "
@@ -65,6 +65,8 @@ class AmplifierDriver(NodeComponent):
         self.refused = 0
         self.deadline_trips = 0
         self.last_diag: int | None = None
+        #: age of each command on arrival: the loop's latency from the acquisition to the amplifier
+        self.ages = AgeStats()
 
     def _write(self, stamp: int, v: float, now: int) -> Publish:
         slew = self.params["slew_limit"]
@@ -81,6 +83,7 @@ class AmplifierDriver(NodeComponent):
 
     def on_message(self, topic: str, msg: Any, now: int) -> Publish:
         c = M.motor_command_values(msg)
+        self.ages.add(now - c.stamp_ns)
         self.commands += 1
         self.last_rx = now
         self.timed_out = False
@@ -110,7 +113,7 @@ class AmplifierDriver(NodeComponent):
                     if self.timed_out else ("waiting for the first command" if self.last_rx is None else "applying"))
             vals = {"voltage": f"{self.v:.4f}", "commands": self.commands, "limited": self.limited,
                     "refused_non_finite": self.refused, "deadline_trips": self.deadline_trips,
-                    "sink": self.params["sink"]}
+                    "sink": self.params["sink"], **self.ages.summary("sample_to_amplifier")}
             out.append(("/diagnostics", M.diagnostic_array(now, [("hubbeam: amplifier", level, text, vals, "hubbeam")])))
         return out
 

@@ -33,6 +33,7 @@ __all__ = [
     "rig_for",
     "SampleSync",
     "Joined",
+    "AgeStats",
     "QOS_SENSOR",
     "QOS_RELIABLE",
     "QOS_LATCHED",
@@ -184,6 +185,34 @@ class SampleSync:
                 self.complete += 1
             out.append(Joined(stamp, {t: self._last[t] for t in self.topics}, missing))
         return out
+
+
+class AgeStats:
+    """Ages of arriving messages (receive time minus the sample stamp), for the health reports.
+
+    ``add(age_ns)`` per message; ``summary()`` gives p50/p99/max in ms over
+    the last ``window`` messages. An age is a latency only when the stamps
+    and the receiving clock are the same clock (one machine, one time base).
+    """
+
+    def __init__(self, window: int = 5000) -> None:
+        from collections import deque
+
+        self._ages: Any = deque(maxlen=window)
+        self.count = 0
+
+    def add(self, age_ns: int) -> None:
+        self._ages.append(age_ns)
+        self.count += 1
+
+    def summary(self, prefix: str) -> dict[str, str]:
+        if not self._ages:
+            return {}
+        import numpy as np
+
+        a = np.asarray(self._ages, dtype=float) * 1e-6
+        return {f"{prefix}_p50_ms": f"{np.percentile(a, 50):.3f}", f"{prefix}_p99_ms": f"{np.percentile(a, 99):.3f}",
+                f"{prefix}_max_ms": f"{a.max():.3f}"}
 
 
 def rig_for(params: Mapping[str, Any]):

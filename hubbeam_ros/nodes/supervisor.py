@@ -22,7 +22,7 @@ from ..control.supervisor import PARAMS as SUPERVISOR_PARAMS
 from ..control.supervisor import Supervisor
 from ..parameters import ParamSpec
 from . import messages as M
-from .base import NodeComponent, Port, Publish, QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR, SampleSync, ServicePort, rig_for
+from .base import AgeStats, NodeComponent, Port, Publish, QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR, SampleSync, ServicePort, rig_for
 
 NODE_PARAMS = (
     ParamSpec("status_decimation", "int", "publish pointing/status every this many samples (and at each phase change)", 1, 100000),
@@ -62,6 +62,7 @@ class SupervisorNode(NodeComponent):
         self.last_diag_ns: int | None = None
         self.fine_mode = ""
         self.dropped_reported = 0
+        self.ages = {t: AgeStats() for t in _INPUTS}  # sample age of each input on arrival
 
     def _sup_params(self) -> dict[str, Any]:
         names = {s.name for s in SUPERVISOR_PARAMS}
@@ -84,6 +85,7 @@ class SupervisorNode(NodeComponent):
         else:
             v = M.stage_command_values(msg)
             stamp, val = v.stamp_ns, (v.voltage, v.mode)
+        self.ages[topic].add(now - stamp)
         out: Publish = []
         for s in self.sync.offer(topic, stamp, val):
             out += self._sample(s.stamp, s.values, s.missing)
@@ -133,6 +135,8 @@ class SupervisorNode(NodeComponent):
                 "last_command_v": f"{s['last_command']:.4f}", "samples_complete": self.sync.complete,
                 "samples_dropped": self.sync.dropped, "messages_late": self.sync.late,
                 **{f"held_{k.replace('/', '_')}": n for k, n in self.sync.filled.items()}}
+        for k, a in self.ages.items():
+            vals.update(a.summary(f"age_{k.replace('/', '_')}"))
         lost = self.sync.dropped + self.sync.held
         if lost > self.dropped_reported and level == "ok":
             level = "warn"

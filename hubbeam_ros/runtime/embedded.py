@@ -275,6 +275,22 @@ class EmbeddedRuntime:
         self._queue.append((self.resolve(topic), "<inject>", msg))
         self._deliver()
 
+    def fire_timer(self, node_name: str, t_ns: int) -> None:
+        """Fire ``node_name``'s timer once at ``t_ns`` and deliver what follows (an outside scheduler).
+
+        For a host that keeps its own schedule (the rig host's real-time loop);
+        the runtime's own timer heap is not used then. No transport model.
+        """
+        t = int(t_ns)
+        if t < self.now:
+            raise GraphError(f"fire_timer at {t} ns is before the clock ({self.now} ns)")
+        self.now = t
+        node = self._nodes[node_name]
+        out = node.comp.on_timer(t)
+        if out:
+            self._emit(node, out)
+        self._deliver()
+
     def call(self, node_name: str, service: str, request: Any) -> Any:
         """Call a node's service now; what the node publishes in response is delivered at once."""
         comp = self.node(node_name)

@@ -1,0 +1,7 @@
+# Parameters of the rig_host process node (hubbeam_ros/runtime/rig_host.py): the graph's 1 kHz path in
+# one process. What each value means: hubbeam_ros.runtime.rig_host.HOST_PARAMS.
+/**/rig_host:
+  ros__parameters:
+    internal_decimation: 10   # daq/sample, coarse/cmd, fine/cmd, amplifier/applied over DDS at 100 Hz
+    truth_decimation: 1       # plant/truth over DDS at every sample (scoring a simulated run)
+    diagnostics_period: 1.0   # s

@@ -1,0 +1,267 @@
+"""``make ros-demo``: the graph on real rclpy over DDS, launched, watched, scored, stopped.
+
+    python -m hubbeam_ros.runtime.ros_demo [--graph sim|bench] [--layout rig|nodes|lockstep]
+        [--duration 40] [--initial-angle 0.3] [--seed 0] [--plant MODULE:FACTORY] [--out bags/ros-demo]
+
+Starts ``ros2 launch hubbeam_ros <graph>.launch.py`` in its own process group
+(the environment must have ROS sourced and the workspace's ``install/setup.bash``),
+watches the graph from an observer node of its own (``plant/truth`` for the
+true spot, ``pointing/status`` for the phase, ``/diagnostics`` for the nodes'
+health reports), measures the CPU of every process of the launch, then stops
+the launch with SIGINT (SIGKILL after a grace period, so that nothing is
+left behind) and writes ``summary.json``: the keys of ``hubbeam sim --json``
+(scored on the stand-in's true spot, times from the plant's first sample),
+plus ``latency`` (per hop, from the nodes' own reports), ``samples`` (lost,
+held, overruns), ``cpu`` (fraction of one core per process) and ``layout``.
+
+``--duration`` is simulated time: wall time in the real-time layouts, the
+plant's clock in lock-step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["main", "run_demo"]
+
+
+def _launch_cmd(a: argparse.Namespace) -> list[str]:
+    ns = a.namespace
+    if a.graph == "sim":
+        return ["ros2", "launch", "hubbeam_ros", "sim.launch.py", f"namespace:={ns}", f"seed:={a.seed}",
+                f"initial_angle:={a.initial_angle}", f"plant:={a.plant}", f"layout:={a.layout}"]
+    daq = f"hubbeam_ros.rig.sim_daq:make_sim_daq,seed={a.seed},initial_angle={a.initial_angle},plant={a.plant}"
+    return ["ros2", "launch", "hubbeam_ros", "bench.launch.py", f"namespace:={ns}", f"daq:={daq}", "autostart:=true"]
+
+
+def _processes(root_pid: int) -> list[Any]:
+    import psutil
+
+    try:
+        return psutil.Process(root_pid).children(recursive=True)
+    except psutil.Error:
+        return []
+
+
+def _proc_name(p: Any) -> str:
+    try:
+        cmd = p.cmdline()
+    except Exception:  # noqa: BLE001 - gone
+        return "?"
+    for c in cmd:
+        base = os.path.basename(c)
+        if base in ("rig_host", "plant_sim", "daq", "encoder_driver", "strain_driver", "psd_driver", "coarse_controller",
+                    "fine_controller", "supervisor", "amplifier_driver", "rig_tf_publisher", "robot_state_publisher"):
+            return base
+    return os.path.basename(cmd[1] if len(cmd) > 1 and "python" in cmd[0] else (cmd[0] if cmd else "?"))
+
+
+def _cpu(procs: list[Any]) -> dict[int, float]:
+    out = {}
+    for p in procs:
+        try:
+            t = p.cpu_times()
+            out[p.pid] = t.user + t.system
+        except Exception:  # noqa: BLE001 - gone
+            pass
+    return out
+
+
+def run_demo(a: argparse.Namespace) -> dict[str, Any]:
+    import numpy as np
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from hubbeam_msgs.msg import PlantTruth, PointingStatus
+
+    from ..control.closed_loop import summarize
+    from ..rig import load_rig
+
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = open(out / "launch.log", "w")
+    cmd = _launch_cmd(a)
+    print(f"ros-demo: {' '.join(cmd)}", file=sys.stderr)
+    launch = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    rclpy.init()
+    node = Node("ros_demo_observer")
+    ns = "/" + a.namespace.strip("/")
+    truth: list[tuple[int, float, float]] = []  # (stamp, spot_x, receive wall ns)
+    status: list[tuple[int, str]] = []
+    diags: dict[str, dict[str, str]] = {}
+
+    def on_truth(m):
+        truth.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.spot_x, time.time_ns()))
+
+    def on_status(m):
+        status.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.phase))
+
+    def on_diag(m):
+        for s in m.status:
+            diags[s.name] = {kv.key: kv.value for kv in s.values} | {"_level": str(int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else s.level), "_message": s.message}
+
+    node.create_subscription(PlantTruth, f"{ns}/plant/truth", on_truth, QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
+    node.create_subscription(PointingStatus, f"{ns}/pointing/status", on_status,
+                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    del qos_profile_sensor_data
+    t_start = time.monotonic()
+    cpu0: dict[int, float] = {}
+    wall0 = None
+    procs: list[Any] = []
+    try:
+        while not truth:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            if launch.poll() is not None:
+                raise RuntimeError(f"the launch exited with {launch.returncode} before the first sample; see {out / 'launch.log'}")
+            if time.monotonic() - t_start > a.startup_timeout:
+                raise RuntimeError(f"no plant/truth within {a.startup_timeout:.0f} s of the launch; see {out / 'launch.log'}")
+        first = truth[0][0]
+        procs = _processes(launch.pid)
+        cpu0, wall0 = _cpu(procs), time.monotonic()
+        print(f"ros-demo: first sample after {wall0 - t_start:.1f} s; running {a.duration:g} s of the rig", file=sys.stderr)
+        deadline = wall0 + a.duration * (1.0 if a.layout != "lockstep" else a.lockstep_slowdown) + 30.0
+        next_report = wall0 + 10.0
+        while truth[-1][0] - first < a.duration * 1e9 and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if launch.poll() is not None:
+                raise RuntimeError(f"the launch exited with {launch.returncode} during the run; see {out / 'launch.log'}")
+            if time.monotonic() >= next_report:
+                next_report += 10.0
+                ph = status[-1][1] if status else "?"
+                print(f"ros-demo: t = {(truth[-1][0] - first) * 1e-9:6.1f} s  phase {ph}  spot {truth[-1][1] * 1e3:+.4f} mm",
+                      file=sys.stderr)
+        wall = time.monotonic() - wall0
+        cpu1 = _cpu(procs)
+        t_end = time.monotonic() + 1.5
+        while time.monotonic() < t_end:  # the last health reports
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        alive = _processes(launch.pid)
+        try:
+            os.killpg(launch.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass
+        try:
+            launch.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(launch.pid, signal.SIGKILL)
+            launch.wait()
+        time.sleep(0.5)
+        orphans = [p.pid for p in alive if p.is_running() and p.status() != "zombie"]
+        for p in orphans:
+            try:
+                os.kill(p, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        node.destroy_node()
+        rclpy.try_shutdown()
+        log.close()
+    rig = load_rig()
+    st = np.array([s for s, _, _ in truth], dtype=np.int64)
+    t = (st - first) * 1e-9 + rig.dt
+    spot = np.array([x for _, x, _ in truth])
+    sst = np.array([s for s, _ in status], dtype=np.int64)
+    order = np.argsort(sst, kind="stable")
+    sst, sph = sst[order], [status[i][1] for i in order]
+    idx = np.searchsorted(sst, st, side="right") - 1
+    phases = [sph[i] if i >= 0 else "idle" for i in idx]
+    summary: dict[str, Any] = dict(summarize(t, spot, phases, rig))
+    gaps = np.diff(st) // int(round(rig.dt * 1e9)) if st.size > 1 else np.zeros(0)
+    age_obs = (np.array([r for _, _, r in truth], dtype=float) - st) * 1e-6
+    sup = diags.get("hubbeam: pointing supervisor", {})
+    amp = diags.get("hubbeam: amplifier", {})
+    host = diags.get("hubbeam: rig_host", {})
+    plant = diags.get("hubbeam: plant_sim", {})
+    daq = diags.get("hubbeam: daq", {})
+    summary.update({
+        "graph": a.graph, "layout": a.layout, "seed": a.seed, "initial_angle": a.initial_angle,
+        "duration_s": float(t[-1]) if t.size else 0.0, "wall_s": wall,
+        "realtime_ratio": (float(t[-1]) / wall) if t.size and wall > 0 else None,
+        "latency_ms": {
+            "sample_to_supervisor_encoder": {k.split("_")[-2]: float(v) for k, v in sup.items() if k.startswith("age_encoder_")},
+            "sample_to_supervisor_psd": {k.split("_")[-2]: float(v) for k, v in sup.items() if k.startswith("age_psd_")},
+            "sample_to_supervisor_fine_cmd": {k.split("_")[-2]: float(v) for k, v in sup.items() if k.startswith("age_fine_cmd_")},
+            "sample_to_supervisor_coarse_cmd": {k.split("_")[-2]: float(v) for k, v in sup.items() if k.startswith("age_coarse_cmd_")},
+            "sample_to_amplifier": {k.split("_")[-2]: float(v) for k, v in amp.items() if k.startswith("sample_to_amplifier_")},
+            "sample_to_observer_truth": {"p50": float(np.percentile(age_obs, 50)), "p99": float(np.percentile(age_obs, 99)),
+                                         "max": float(age_obs.max())} if age_obs.size else {},
+        },
+        "samples": {
+            "truth_received": int(st.size),
+            "truth_missing_at_observer": int(np.sum(np.maximum(gaps - 1, 0))),
+            "supervisor_complete": int(sup.get("samples_complete", -1)),
+            "supervisor_dropped": int(sup.get("samples_dropped", -1)),
+            "supervisor_held": {k[5:]: int(v) for k, v in sup.items() if k.startswith("held_")},
+            "plant_overruns": int(plant.get("overruns", -1)) if plant else None,
+            "daq_missed": int(daq.get("missed_samples", -1)) if daq else None,
+            "rig_host_overruns": int(host.get("overruns", -1)) if host else None,
+            "amplifier_deadline_trips": int(amp.get("deadline_trips", -1)),
+        },
+        "rig_host_loop": {k: v for k, v in host.items() if k.startswith("loop_")},
+        "cpu": {},
+        "orphans_after_stop": orphans,
+        "supervisor_message": sup.get("_message", ""),
+    })
+    for p in procs:
+        if p.pid in cpu0 and p.pid in cpu1:
+            name = _proc_name(p)
+            summary["cpu"][f"{name}:{p.pid}"] = round((cpu1[p.pid] - cpu0[p.pid]) / max(wall, 1e-9), 3)
+    summary["cpu_total_cores"] = round(sum(summary["cpu"].values()), 3)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    return summary
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="ros-demo", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--graph", choices=("sim", "bench"), default="sim")
+    ap.add_argument("--layout", choices=("rig", "nodes", "lockstep"), default="rig")
+    ap.add_argument("--duration", type=float, default=40.0)
+    ap.add_argument("--initial-angle", type=float, default=0.3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--plant", default="hubbeam_ros.rig.standin:make_standin")
+    ap.add_argument("--namespace", default="hubbeam")
+    ap.add_argument("--out", default="bags/ros-demo")
+    ap.add_argument("--startup-timeout", type=float, default=180.0)
+    ap.add_argument("--lockstep-slowdown", type=float, default=20.0,
+                    help="lock-step: allow this many seconds of wall time per simulated second")
+    a = ap.parse_args(argv)
+    if a.graph == "bench" and a.layout != "rig":
+        ap.error("the bench graph runs in the rig layout only (the DAQ is opened once, in the rig process)")
+    try:
+        s = run_demo(a)
+    except RuntimeError as exc:
+        print(f"ros-demo: error: {exc}", file=sys.stderr)
+        return 2
+    keys = ("captured_at", "in_spec_at", "hold_rms_m", "hold_max_m", "final_phase", "realtime_ratio", "cpu_total_cores")
+    for k in keys:
+        print(f"{k:18s} {_fmt(s.get(k))}")
+    print(f"{'latency_ms':18s} {json.dumps(s['latency_ms'])}")
+    print(f"{'samples':18s} {json.dumps(s['samples'])}")
+    print(f"{'cpu':18s} {json.dumps(s['cpu'])}")
+    print(f"summary            {Path(a.out) / 'summary.json'}")
+    ok = s.get("in_spec_at") is not None and s.get("final_phase") == "hold"
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
