@@ -1,9 +1,9 @@
-"""Shared support of the rclpy binding tests (fake and real rclpy).
+"""Shared support of the rclpy binding tests (test_rclpy_real.py, test_ros_without_rclpy.py).
 
 Not a ``conftest.py`` (the project's own is elsewhere): test modules import
-what they need from here, the ``fake_rclpy`` fixture included::
+what they need from here, the ``toy_config`` fixture included::
 
-    from conftest_rclpy import Toy, fake_rclpy  # noqa: F401  (fixture)
+    from conftest_rclpy import Toy, toy_config  # noqa: F401  (fixture)
 
 Holds: a typestore (ROS 2 Jazzy + std_srvs/Trigger, independent of the
 package's own, so these tests exercise the binding alone), the toy component
@@ -33,7 +33,8 @@ from hubbeam_ros.nodes.base import (
     ServicePort,
 )
 
-REAL_RCLPY_REASON = "rclpy (ROS 2 Jazzy) not importable here; runs on the bench"
+REAL_RCLPY_REASON = ("rclpy (ROS 2 Jazzy) not importable here: `make test` sources the ROS 2 core "
+                     "(../shared/ros2-jazzy or /opt/ros/jazzy) where one exists")
 NS = 1_000_000_000
 
 
@@ -211,14 +212,3 @@ def assert_msg_equal(a: Any, b: Any, path: str = "msg") -> None:
     else:
         assert a == b, f"{path}: {a!r} != {b!r}"
 
-
-@pytest.fixture
-def fake_rclpy(monkeypatch):
-    """The fake rclpy (test/fake_rclpy.py) in sys.modules, with message modules for :data:`TS`."""
-    import fake_rclpy as fake_module
-
-    if fake_module.FAKE is None:
-        pytest.skip(f"no rclpy signature record at {fake_module.API_PATH}")
-    fake = fake_module.FakeRclpy()
-    fake.add_types(TS)
-    return fake.install(monkeypatch)
