@@ -55,6 +55,15 @@ def bench_model(seed: int, offset_ms: float = 3.0, order: str | None = None, dro
 
 
 def one_run(seed: int, duration: float, offset_ms: float, order: str | None) -> dict:
+    try:
+        return _one_run(seed, duration, offset_ms, order)
+    except Exception as e:  # a run that raises is reported as such; the others go on
+        import traceback
+
+        return {"error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
+
+
+def _one_run(seed: int, duration: float, offset_ms: float, order: str | None) -> dict:
     model = bench_model(seed, offset_ms, order)
     th0 = initial_angle(seed)
     w0 = time.perf_counter()
@@ -93,7 +102,11 @@ def main(argv=None) -> int:
         futs = {ex.submit(one_run, seed, a.duration, a.offset, a.order): seed for seed in range(a.runs)}
         for f in cf.as_completed(futs):
             seed = futs[f]
-            s = rows[seed] = f.result()
+            s = f.result()
+            if "error" in s:
+                print(f"{seed:4d}  raised {s['error']}\n{s['traceback']}", flush=True)
+                continue
+            s = rows[seed] = s
             tt = s["transport"]["totals"]
             d = [t["delay_us"] for t in s["transport"]["topics"].values() if t["delay_us"]]
             p50 = np.median([x["p50"] for x in d])
@@ -103,6 +116,8 @@ def main(argv=None) -> int:
                   f"{tt['dropped'] / max(tt['deliveries'], 1) * 100:5.2f}% {tt['stale'] / max(tt['deliveries'], 1) * 100:5.2f}%"
                   f"  {p50:7.0f} / {p99:5.0f}    {s['wall_s']:6.1f}", flush=True)
     ok = [s for s in rows.values() if held(s)]
+    if len(rows) < a.runs:
+        print(f"\n!! {a.runs - len(rows)} runs raised (above); the table covers the {len(rows)} that finished")
     print(f"\n== {len(ok)}/{len(rows)} runs captured, reached 50 um and held it to the end (final phase hold); "
           f"{time.perf_counter() - w0:.0f} s wall ==")
 
@@ -141,7 +156,7 @@ def main(argv=None) -> int:
         print(f"\n-- seed {seed} did not hold (final phase {s['final_phase']}); driver offsets (ms) {s['offsets_ms']}")
         for e in s["phase_timeline"]:
             print(f"   {e['t']:8.3f} s  {e['phase']:7s} {e['detail']}")
-    return 0 if len(ok) == len(rows) else 1
+    return 0 if len(ok) == len(rows) == a.runs else 1
 
 
 if __name__ == "__main__":
