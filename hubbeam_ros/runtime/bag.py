@@ -1170,7 +1170,17 @@ def _read(
                 + (f" (metadata counts {counts[full]})" if counts[full] else "")
                 + (f"; the bag is damaged: {'; '.join(str(d) for d in damage)}" if damage else "")
             )
-        out[full] = _topic_data(full, available[full], rec_ns, data, store, start)
+        try:
+            out[full] = _topic_data(full, available[full], rec_ns, data, store, start)
+        except MessageDecodeError:
+            # damaged payloads (a writer without chunk CRCs): keep the messages that deserialize
+            keep, first = _decodable(store, data, available[full])
+            damage.append(Damage(str(bagdir), -1, f"topic {full}: {len(data) - len(keep)} of {len(data)} messages cannot "
+                                                  f"be deserialized as {available[full]} (first: {first}); skipped"))
+            if explicit and not keep:
+                raise
+            idx = np.asarray(keep, dtype=np.int64)
+            out[full] = _topic_data(full, available[full], rec_ns[idx], [data[i] for i in keep], store, start)
     return BagData(
         path=bagdir,
         storage=_storage_id(bagdir),
@@ -1244,6 +1254,20 @@ def _deserialize(store: Typestore, raws: Sequence[bytes], msgtype: str, topic: s
         except (SerdeError, struct.error, ValueError, IndexError, UnicodeDecodeError) as exc:
             raise MessageDecodeError(f"{topic}: message {i} cannot be deserialized as {msgtype}: {exc}") from None
     return out
+
+
+def _decodable(store: Typestore, raws: Sequence[bytes], msgtype: str) -> tuple[list[int], str]:
+    """Indices of the payloads that deserialize as ``msgtype``, and the first failure."""
+    keep: list[int] = []
+    first = ""
+    for i, raw in enumerate(raws):
+        try:
+            store.deserialize_cdr(raw, msgtype)
+        except (SerdeError, struct.error, ValueError, IndexError, UnicodeDecodeError) as exc:
+            first = first or f"message {i}: {exc}"
+            continue
+        keep.append(i)
+    return keep, first
 
 
 def _joint_columns(fields: dict[str, np.ndarray], joint: str) -> None:

@@ -304,7 +304,7 @@ class Damage:
     what: str
 
     def __str__(self) -> str:
-        return f"{self.file}: offset {self.offset}: {self.what}"
+        return f"{self.file}: offset {self.offset}: {self.what}" if self.offset >= 0 else f"{self.file}: {self.what}"
 
 
 @dataclass
