@@ -138,28 +138,44 @@ def test_use_sim_time_follows_clock_published_by_the_test(ros_processes):
 # -- ros2 launch ----------------------------------------------------------------------------
 
 
-def test_sim_launch_starts_every_node_and_sigint_leaves_no_process(ros_processes):
-    """``ros2 launch hubbeam_ros sim.launch.py``: all nodes up, topics flowing, SIGINT ends them all."""
+#: The simulated DAQ that lets bench.launch.py run off the bench (see the launch file).
+SIM_DAQ = "hubbeam_ros.rig.sim_daq:make_sim_daq,seed=0,initial_angle=0.3"
+LAUNCHES = {
+    "sim.launch.py": ({}, True),
+    "bench.launch.py": ({"daq": SIM_DAQ, "autostart": True}, False),
+}
+
+
+@pytest.mark.parametrize("launch_file", sorted(LAUNCHES))
+def test_launch_starts_every_node_and_sigint_leaves_no_process(ros_processes, launch_file):
+    """``ros2 launch hubbeam_ros <file>``: all nodes up, contract topics published, SIGINT ends them all."""
     from hubbeam_msgs.msg import MotorCommand, PsdSpot, StrainGauges
     from sensor_msgs.msg import JointState
 
-    ns_name = f"hb_launch_{os.getpid()}"
+    arguments, simulated = LAUNCHES[launch_file]
+    ns_name = f"hb_launch_{os.getpid()}_{launch_file.split('.')[0]}"
     ns = "/" + ns_name
-    launch = ros_processes.launch("sim.launch.py", namespace=ns_name)
-    # the simulated graph (whichever processes host it) and the URDF's publisher
-    want = [f"{ns}/{n.name}" for n in graph_nodes(simulated=True)] + [f"{ns}/robot_state_publisher"]
+    launch = ros_processes.launch(launch_file, namespace=ns_name, **arguments)
+    # the graph's nodes (whichever processes host them) and the URDF's publisher
+    want = [f"{ns}/{n.name}" for n in graph_nodes(simulated=simulated)] + [f"{ns}/robot_state_publisher"]
     with rh.Probe("launch_probe", ros_processes) as probe:
         probe.wait_for_nodes(want, 120.0)
         boxes = {t: probe.subscribe(f"{ns}/{t}", mt, rclpy.qos.qos_profile_sensor_data)
                  for t, mt in (("encoder", JointState), ("strain", StrainGauges), ("psd", PsdSpot))}
         boxes["motor/cmd"] = probe.subscribe(f"{ns}/motor/cmd", MotorCommand,
                                              rclpy.qos.QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        # the nodes are in the graph before their loop runs (the controllers design first)
+        probe.spin_until(lambda: all(len(b) for b in boxes.values()), 120.0,
+                         "a first message on each of " + ", ".join(boxes))
+        for b in boxes.values():
+            b.messages.clear()
+            b.arrived.clear()
         probe.spin_for(5.0)
         rates = {t: b.rate() for t, b in boxes.items()}
         publishers = {t: probe.node.count_publishers(f"{ns}/{t}") for t in CONTRACT_TOPICS}
         qos_problems = _graph_qos_problems(probe, ns)
         motor_pubs = [i.node_name for i in probe.endpoints(f"{ns}/motor/cmd")["pub"]]
-    print("\nsim.launch.py, rates over 5 s wall time: "
+    print(f"\n{launch_file}, rates over 5 s wall time: "
           + ", ".join(f"{t} {r:.0f} Hz" for t, r in rates.items()))
     nodes = launch.descendants()
     node_cmds = {p.pid: " ".join(p.cmdline()[:2]) for p in nodes}
