@@ -319,3 +319,25 @@ def test_sim_cli_refuses_a_bad_transport_before_writing_a_bag(tmp_path, capsys):
     assert rc == 2
     assert "drop: expected a probability in [0, 1)" in capsys.readouterr().err
     assert not (tmp_path / "bag").exists()
+
+
+def test_messages_are_recorded_at_publication_time_on_the_publishing_side():
+    class Recorder:  # the BagWriter surface the runtime uses
+        def __init__(self):
+            self.topics, self.rows = {}, []
+
+        def add_topic(self, name, msgtype, qos=None):
+            self.topics[name] = msgtype
+
+        def write(self, topic, msg, t):
+            self.rows.append((topic, t, motor_command_values(msg).stamp_ns))
+
+    rec = Recorder()
+    rt = EmbeddedRuntime(recorder=rec, transport=load_transport("topic * latency=1ms drop=0.5; node source offset=3ms"))
+    rt.add(Source())
+    sink = rt.add(Sink("sink"))
+    rt.run_until(100 * MS)
+    t = np.array([r[1] for r in rec.rows])
+    assert np.array_equal(t, np.arange(1, 101) * MS)  # every message, lost or not, at its global publication time
+    assert all(stamp == tt + 3 * MS for _, tt, stamp in rec.rows)
+    assert 20 < len(sink.got) < 80  # half of them lost on the way to the sink, none lost to the recorder
