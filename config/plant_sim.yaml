@@ -6,7 +6,7 @@
     seed: 0                # hubbeam sim --seed overrides it
     initial_angle: 0.3     # rad; hubbeam sim --initial-angle overrides it
     lockstep: false        # true: publish /clock and wait for each sample's command (use_sim_time graph)
-    lockstep_timeout: 0.05 # s of wall time to wait for a sample's command in lock-step
+    lockstep_timeout: 1.0  # s of wall time to wait for a sample's command in lock-step (a lost message)
     start_delay: 0.0       # s before the first sample (the launch files give the graph time to connect)
     max_catch_up: 100      # periods: a longer gap between ticks is a clock jump (one period is simulated)
     diagnostics_period: 1.0  # s between the plant's /diagnostics (0: none)

@@ -55,6 +55,8 @@ class SensorDriver(NodeComponent):
         self.setup_chain(sensor_rng(int(self.params["seed"]), self.sensor))
         # subscribe only to the one source (fewer 1 kHz callbacks under rclpy)
         topic = "plant/truth" if src == "truth" else "daq/sample"
+        self._last_stamp: int | None = None
+        self._last_out: Publish = []
         self.subscribes = tuple(p for p in type(self).subscribes if p.topic == topic)
 
     def setup_chain(self, rng: np.random.Generator) -> None:  # pragma: no cover - abstract
@@ -69,6 +71,10 @@ class SensorDriver(NodeComponent):
     def on_message(self, topic: str, msg: Any, now: int) -> Publish:
         if topic == "plant/truth":
             truth = plant_truth_values(msg)
-            return self.reading(truth.stamp_ns, truth)
+            if truth.stamp_ns == self._last_stamp:  # the same acquisition offered again: the same reading
+                return self._last_out
+            out = self.reading(truth.stamp_ns, truth)
+            self._last_stamp, self._last_out = truth.stamp_ns, out
+            return out
         v = daq_sample_values(msg)
         return self.passthrough(v.stamp_ns, v)

@@ -26,7 +26,8 @@ amplifier's command stamped ``t_k`` and only then advances one period and
 publishes sample ``k + 1``: the command computed from sample ``k`` acts over
 ``[t_k, t_k+1]``, exactly as in ``hubbeam sim``. If no command comes within
 ``lockstep_timeout`` of wall time (a lost message), it advances with the
-held voltage and counts it.
+held voltage and counts it; until the very first command has come (the
+other nodes are still starting), it offers the first sample again instead.
 """
 
 from __future__ import annotations
@@ -92,6 +93,7 @@ class PlantSim(NodeComponent):
         self.waiting_since: int | None = None
         self.last_diag: int | None = None
         self.first_now: int | None = None
+        self.commanded = False  # lock-step: a command has answered a sample
 
     @property
     def period(self) -> float:
@@ -114,13 +116,13 @@ class PlantSim(NodeComponent):
             self.plant.advance(self.voltage, step * 1e-9)
             pos += step
 
-    def _truth(self) -> Publish:
+    def _truth(self, repeat: bool = False) -> Publish:
         o = dict(self.plant.outputs())
         if hasattr(self.plant, "hub_rate"):
             o["hub_rate"] = self.plant.hub_rate
         if hasattr(self.plant, "is_stuck"):
             o["hub_stuck"] = self.plant.is_stuck()
-        self.samples += 1
+        self.samples += 0 if repeat else 1
         out: Publish = [("plant/truth", M.plant_truth_from_outputs(self.t_plant, o))]
         if self.lockstep:
             out.insert(0, ("/clock", M.clock(self.t_plant)))
@@ -135,6 +137,7 @@ class PlantSim(NodeComponent):
                 self.switches = [(0, v)]  # a stray command (e.g. the watchdog's 0 V): held from the next period
                 return []
             self.switches = [(0, v)]
+            self.commanded = True
             return self._lockstep_next(now)
         offset = 0 if self.last_tick is None else now - self.last_tick
         self.switches.append((int(round(offset / _QUANTUM_NS)) * _QUANTUM_NS, v))
@@ -157,6 +160,10 @@ class PlantSim(NodeComponent):
                 self.waiting_since = now
                 return self._truth()
             if now - self.waiting_since >= self.params["lockstep_timeout"] * 1e9 - 1:
+                if not self.commanded:
+                    # nothing has answered yet (nodes still starting): offer the first sample again
+                    self.waiting_since = now
+                    return self._truth(repeat=True)
                 self.lockstep_timeouts += 1
                 return self._lockstep_next(now)
             return []

@@ -120,6 +120,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     cpu0: dict[int, float] = {}
     wall0 = None
     procs: list[Any] = []
+    names: dict[int, str] = {}
     try:
         while not truth:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -129,6 +130,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
                 raise RuntimeError(f"no plant/truth within {a.startup_timeout:.0f} s of the launch; see {out / 'launch.log'}")
         first = truth[0][0]
         procs = _processes(launch.pid)
+        names = {p.pid: _proc_name(p) for p in procs}
         cpu0, wall0 = _cpu(procs), time.monotonic()
         print(f"ros-demo: first sample after {wall0 - t_start:.1f} s; running {a.duration:g} s of the rig", file=sys.stderr)
         deadline = wall0 + a.duration * (1.0 if a.layout != "lockstep" else a.lockstep_slowdown) + 30.0
@@ -216,7 +218,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     })
     for p in procs:
         if p.pid in cpu0 and p.pid in cpu1:
-            name = _proc_name(p)
+            name = names.get(p.pid, "?")
             summary["cpu"][f"{name}:{p.pid}"] = round((cpu1[p.pid] - cpu0[p.pid]) / max(wall, 1e-9), 3)
     summary["cpu_total_cores"] = round(sum(summary["cpu"].values()), 3)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
