@@ -258,8 +258,7 @@ def _unknown_keys(d: Mapping[str, Any], problems: list[tuple[str, Any, str]]) ->
             continue
         node = d[sec]
         if not isinstance(node, Mapping):
-            problems.append((str(sec), node, "a section (a mapping of keys to values)"))
-            continue
+            continue  # reported by rig_problems
         for name in node:
             if name in sections[sec]:
                 continue
@@ -274,10 +273,27 @@ def rig_problems(d: Any) -> list[tuple[str, Any, str]]:
     if not isinstance(d, Mapping):
         return [("(top level)", type(d).__name__, "a mapping of sections (beam, hub, motor, ...)")]
     good: dict[str, Any] = {}
+    broken: set[str] = set()  # sections missing or not a mapping: one line each, not one per key
+    for key in _SCHEMA:
+        sec = key.split(".", 1)[0]
+        if sec in broken:
+            continue
+        if sec not in d:
+            broken.add(sec)
+            problems.append((sec, _Tag("(missing section)"), f"required: a section with the keys "
+                             f"{', '.join(k.split('.', 1)[1] for k in _SCHEMA if k.startswith(sec + '.'))}"))
+        elif not isinstance(d[sec], Mapping):
+            broken.add(sec)
+            problems.append((sec, d[sec], "a section (a mapping of keys to values)"))
+    if "standin" in d and not isinstance(d["standin"], Mapping):
+        broken.add("standin")
+        problems.append(("standin", d["standin"], "a section (a mapping of keys to values)"))
     for key, spec in _SCHEMA.items():
-        _check_key(d, key, spec, False, problems, good)
+        if key.split(".", 1)[0] not in broken:
+            _check_key(d, key, spec, False, problems, good)
     for key, spec in _OPTIONAL.items():
-        _check_key(d, key, spec, True, problems, good)
+        if key.split(".", 1)[0] not in broken:
+            _check_key(d, key, spec, True, problems, good)
     _unknown_keys(d, problems)
 
     def have(*keys: str) -> bool:
