@@ -88,9 +88,11 @@ def running(request, probe):
     probe.processes = procs
     proc = procs.node(name, NAMESPACE)
     try:
+        t0 = time.monotonic()
         probe.wait_for_nodes([f"{NAMESPACE}/{name}"], START_TIMEOUT)
         # parameters are declared before the node spins: its services answer once it is up
         probe.wait_for_service(GetParameters, f"{NAMESPACE}/{name}/get_parameters", START_TIMEOUT)
+        print(f"\n{name}: up after {time.monotonic() - t0:.1f} s")
         yield name, proc
     finally:
         procs.stop_all()
