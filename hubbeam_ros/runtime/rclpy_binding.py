@@ -34,11 +34,19 @@ stated in ``additional_constraints`` and enforced by the component) and
 ``read_only``. Values from ``--params-file`` and ``-p name:=value`` arrive
 as overrides when the parameter is declared. ROS typing is strict: a float
 parameter must be written ``2.0``, not ``2``, in a file given with
-``--params-file``, or the node stops with exit code 1 and says so.
-Run-time changes (``ros2 param set``) go through
-:meth:`NodeComponent.set_parameters`; a rejected change answers
-``successful=False`` with the component's reason. Parameters the component
-does not own (``use_sim_time``, ``qos_overrides.*``) pass through untouched.
+``--params-file``, or the node stops with exit code 1 and says so in one
+line (the parameter, the file or ``-p`` that set it, what to write);
+:class:`~hubbeam_ros.parameters.ParamSpec` types ``hubbeam sim`` the same
+way. A parameter a ``--params-file`` or ``-p`` sets for the node that it
+does not declare is ignored by rcl; the node warns about it.
+Run-time changes (``ros2 param set``) are checked in the on-set-parameters
+callback (:meth:`NodeComponent.check_parameters`, no side effect; a refused
+change answers ``successful=False`` with the component's reason) and
+applied in Jazzy's post-set-parameters callback
+(:meth:`NodeComponent.apply_parameters`), once rclpy has accepted the whole
+set, so a set that rclpy refuses for another reason never half-applies.
+Parameters the component does not own (``use_sim_time``,
+``qos_overrides.*``) pass through untouched.
 
 Time
 ----
@@ -59,10 +67,13 @@ importing ``<pkg>.msg`` or ``<pkg>.srv`` (``Name_Request`` is
 
 Exit codes of :func:`run_component`
 -----------------------------------
-0 after a clean stop (Ctrl-C, SIGTERM: rclpy's signal handlers shut the
-context down), 1 when a parameter value is rejected at start-up, 2 when rclpy
-or a message package is not importable. A component's own exception (a bug)
-propagates, after the node is destroyed and the context shut down.
+0 after a clean stop (Ctrl-C, SIGTERM, at any point of the start-up or the
+run: see :func:`run_component`), 1 when a parameter value or a parameter
+file is rejected at start-up, 2 when rclpy, rosbags (a package built with
+the apt ``colcon``, see :data:`VENV_HINT`) or a message package is not
+importable; each start-up failure is one line on stderr,
+``<node>: error: ...``. A component's own exception (a bug) propagates,
+after the node is destroyed and the context shut down.
 """
 
 from __future__ import annotations
@@ -70,13 +81,15 @@ from __future__ import annotations
 import array
 import importlib
 import math
+import re
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from hubbeam_ros.nodes.base import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR, NodeComponent, Publish
-from hubbeam_ros.parameters import ParameterError, ParamSpec, node_defaults
+from hubbeam_ros.parameters import ParameterError, ParamSpec, load_param_file, node_defaults
 from hubbeam_ros.errors import HubbeamError, InterfaceError
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -128,6 +141,29 @@ def run_component(
 ) -> int:
     """Run one component as an rclpy node until shutdown; return the exit code.
 
+    Start-up failures (a ``--params-file`` that is missing or not YAML, an
+    override of the wrong type or out of range, rclpy, rosbags or a message
+    package missing) print one line, ``<node>: error: <what> ...; <what to
+    do>``, on stderr and return non-zero, without a traceback.
+
+    A stop by SIGINT (Ctrl-C) or SIGTERM returns 0 at whatever point it
+    arrives. rclpy's signal handlers shut the context down from a thread of
+    their own (``signal_handler.cpp``: the deferred signal thread triggers
+    the guard conditions, then ``rcl_shutdown``s every context), so the main
+    thread may be anywhere when the context goes: creating a publisher
+    (``RCLError: Failed to create publisher: rcl node's context is
+    invalid``), or between ``Executor.spin``'s ``context.ok()`` check and
+    the next ``_rclpy.WaitSet(...)``, which then raises ``RCLError: failed
+    to initialize wait set: the given context is not valid`` (``spin()``
+    turns only a shutdown seen *after* the wait into
+    ``ExternalShutdownException``). Any exception raised once the context
+    is no longer valid is therefore that stop, not a failure. Python's own
+    SIGINT handler is replaced by one that only notes the signal
+    (:class:`_StopSignals`), so no KeyboardInterrupt can break the start-up
+    or the clean-up (``ros2 launch`` forwards a second SIGINT after the
+    terminal's); a signal before the context exists stops the start-up at
+    the next step.
+
     Parameters
     ----------
     component_cls : type of NodeComponent
@@ -147,64 +183,286 @@ def run_component(
     Returns
     -------
     int
-        0 after a clean stop, 1 when a start-up parameter is rejected, 2 when
-        rclpy, a message package or the message definitions are missing.
+        0 after a clean stop, 1 when a start-up parameter or parameter file
+        is rejected, 2 when rclpy, rosbags, a message package or the message
+        definitions are missing.
     """
-    try:
-        import rclpy
-        from rclpy.exceptions import ParameterException
-        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-        from rclpy.node import Node
-    except ImportError as exc:
-        print(f"{component_cls.node_name}: {RCLPY_MISSING} ({exc})", file=sys.stderr)
-        return 2
-
-    if typestore is None:
-        from hubbeam_ros.nodes.messages import typestore as default_typestore
-
-        try:
-            typestore = default_typestore()
-        except InterfaceError as exc:
-            print(f"{component_cls.node_name}: {exc}", file=sys.stderr)
-            return 2
-
-    rclpy.init(args=None if args is None else list(args))
+    name = component_cls.node_name
+    argv = list(sys.argv if args is None else args)
+    stop = _StopSignals()
+    stop.install()
+    initialized = False  # rclpy.init done: the default context exists
     node = None
     executor = None
     try:
-        node = Node(component_cls.node_name, namespace=namespace)
-        log = node.get_logger()
+        try:
+            import rclpy
+            from rclpy.exceptions import ParameterException
+            from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+            from rclpy.node import Node
+            from rclpy.utilities import ok
+        except ImportError as exc:
+            return _startup_error(name, f"{RCLPY_MISSING} ({exc})", 2)
+
+        problem = check_params_files(name, argv)
+        if problem:
+            return _startup_error(name, problem, 1)
+
+        if typestore is None:
+            from hubbeam_ros.nodes.messages import typestore as default_typestore
+
+            try:
+                typestore = default_typestore()
+            except ImportError as exc:
+                return _startup_error(name, missing_module_message(exc), 2)
+            except InterfaceError as exc:
+                return _startup_error(name, str(exc), 2)
+        if stop.signalled:
+            return 0
+
+        try:
+            rclpy.init(args=argv)
+        except Exception as exc:  # RCLError: rcl refused the arguments
+            return _startup_error(name, f"rcl refused the command line: {_rcl_text(exc)}; "
+                                  "check the --ros-args part (-p NAME:=VALUE, --params-file FILE)", 1)
+        # From here a signal shuts the context down (rclpy's handlers, chained to ours);
+        # one that came during rclpy.init, before they were installed, is seen by stop.signalled.
+        initialized = True
+        if stop.signalled:
+            return 0
+        node = Node(name, namespace=namespace)
         try:
             specs = component_cls.parameters
-            defaults = node_defaults(component_cls.node_name, specs) if specs else {}
+            defaults = node_defaults(name, specs) if specs else {}
             values = declare_parameters(node, specs, defaults)
             component = factory(values) if factory is not None else component_cls(values)
-        except (ParameterError, ParameterException) as exc:
-            log.error(
-                f"start-up parameters rejected: {exc} (check --params-file / -p; "
-                "ROS parameters are typed: write 2.0 for a float, not 2)"
-            )
-            return 1
+        except ParameterException as exc:
+            return _startup_error(name, override_message(name, specs, argv, exc), 1, node)
+        except ParameterError as exc:
+            return _startup_error(name, f"start-up parameters rejected: {exc}", 1, node)
+        for warning in unknown_overrides(name, specs, argv):
+            node.get_logger().warning(warning)
         try:
             binding = ComponentBinding(node, component, MessageConverters(typestore))
         except MessageTypeUnavailable as exc:
-            log.error(str(exc))
-            return 2
+            return _startup_error(name, str(exc), 2, node)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        log.info(
+        if stop.signalled or not ok():
+            return 0
+        node.get_logger().info(
             f"running {type(binding.component).__name__} as {node.get_fully_qualified_name()}"
         )
         executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        return 0
+    except Exception as exc:
+        if initialized and (isinstance(exc, ExternalShutdownException) or not ok()):
+            return 0  # the context went down under us: that is the stop, not a failure
+        raise
+    except KeyboardInterrupt:
+        return 0
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        _quietly(executor.shutdown if executor is not None else None)
+        _quietly(node.destroy_node if node is not None else None)
+        if initialized:
+            _quietly(rclpy.try_shutdown)
+        stop.restore()
+
+
+class _StopSignals:
+    """SIGINT and SIGTERM noted, not raised, while a node starts and runs.
+
+    Installed before ``rclpy.init``, whose handlers (which shut the context
+    down) then chain to it. Nothing is raised in the main thread, so a
+    signal cannot interrupt the clean-up nor turn a second Ctrl-C into a
+    traceback; ``signalled`` says one came. :meth:`restore` puts the
+    previous handlers back unless a signal came (the process is then about
+    to exit; a late one must stay harmless).
+    """
+
+    def __init__(self) -> None:
+        self.signalled: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def install(self) -> None:
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return  # signal handlers belong to the main thread (a test may run us elsewhere)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handler)
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        if self.signalled is None:
+            self.signalled = signum
+
+    def restore(self) -> None:
+        import signal
+
+        if self.signalled is None:
+            for sig, handler in self._previous.items():
+                signal.signal(sig, handler)
+        self._previous = {}
+
+
+def _quietly(step: Callable[[], Any] | None) -> None:
+    """One clean-up step; after a stop rclpy may refuse it (context already down)."""
+    if step is None:
+        return
+    try:
+        step()
+    except Exception:  # noqa: BLE001 - the process is stopping; nothing to report
+        pass
+
+
+def _startup_error(node_name: str, text: str, code: int, node: Any = None) -> int:
+    """Say why the node cannot start, in one line: on the node's logger once the node
+    exists (launch and /rosout show it), else on stderr as ``<node>: error: ...``."""
+    line = " ".join(str(text).split())
+    if node is not None:
+        node.get_logger().error(line)
+    else:
+        print(f"{node_name}: error: {line}", file=sys.stderr, flush=True)
+    return code
+
+
+def _rcl_text(exc: BaseException) -> str:
+    """rcl's error text without the ``, at /path/file.c:123`` source locations."""
+    text = re.sub(r",? at [^,]*?\.(?:c|cpp|h|hpp):\d+", "", str(exc))
+    return " ".join(text.split())
+
+
+#: What to do when the Python running a node lacks one of the venv's packages.
+VENV_HINT = (
+    "the package was probably built with the apt `colcon` (its executables then run "
+    "/usr/bin/python3); rebuild it with the venv's Python: activate .venv-ros, then "
+    "`python3 -m colcon build --symlink-install --base-paths src/hubbeam_ros "
+    "src/hubbeam_ros/msg_defs` (README, 'On the bench' > 'Build')"
+)
+
+
+def missing_module_message(exc: ImportError) -> str:
+    """One line for a Python package the node needs and this Python lacks (rosbags, ...)."""
+    module = (getattr(exc, "name", None) or str(exc)).split(".")[0]
+    return f"this Python ({sys.executable}) has no '{module}' module, which the node needs; {VENV_HINT}"
+
+
+def _ros_arguments(argv: Sequence[str]) -> list[str]:
+    """The tokens of every ``--ros-args ... [--]`` section of a command line."""
+    out: list[str] = []
+    inside = False
+    for tok in argv:
+        if tok == "--ros-args":
+            inside = True
+        elif tok == "--" and inside:
+            inside = False
+        elif inside:
+            out.append(tok)
+    return out
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file FILE`` arguments of a command line, in order."""
+    ros = _ros_arguments(argv)
+    return [ros[i + 1] for i, tok in enumerate(ros[:-1]) if tok == "--params-file"]
+
+
+def _param_assignments(argv: Sequence[str], node_name: str) -> list[tuple[str, str]]:
+    """``(name, text)`` of each ``-p [node:]name:=value`` that applies to ``node_name``."""
+    ros = _ros_arguments(argv)
+    out = []
+    for i, tok in enumerate(ros[:-1]):
+        if tok in ("-p", "--param") and ":=" in ros[i + 1]:
+            lhs, _, text = ros[i + 1].partition(":=")
+            node, sep, pname = lhs.rpartition(":")
+            if sep and node.rsplit("/", 1)[-1] != node_name:
+                continue
+            out.append((pname, text))
+    return out
+
+
+def check_params_files(node_name: str, argv: Sequence[str]) -> str | None:
+    """Why a ``--params-file`` of the command line cannot be used (before rcl reads it), or None.
+
+    Each file must exist, be readable, be YAML and hold a mapping of node
+    names; an entry that matches this node must have ``ros__parameters``.
+    """
+    for path in params_files(argv):
+        p = Path(path)
+        if not p.is_file():
+            return (f"--params-file {path}: no such file; give the path of a ROS 2 parameter file "
+                    f"(the installed one is share/hubbeam_ros/config/{node_name}.yaml)")
+        try:
+            load_param_file(p, node_name)
+        except ParameterError as exc:
+            return f"--params-file {path}: {exc}; fix the file (ROS 2 format: '/**/{node_name}: ros__parameters: ...')"
+    return None
+
+
+def _override(node_name: str, argv: Sequence[str], pname: str) -> tuple[Any, str] | None:
+    """The last ``(value, where)`` the command line gives ``pname`` (rcl: later wins)."""
+    import yaml
+
+    found = None
+    ros = _ros_arguments(argv)
+    for i, tok in enumerate(ros[:-1]):
+        arg = ros[i + 1]
+        if tok == "--params-file":
+            try:
+                vals = load_param_file(arg, node_name)
+            except ParameterError:
+                continue
+            if pname in vals:
+                found = (vals[pname], f"in --params-file {arg}")
+        elif tok in ("-p", "--param") and ":=" in arg:
+            for n, text in _param_assignments(["--ros-args", tok, arg], node_name):
+                if n == pname:
+                    try:
+                        value = yaml.safe_load(text)
+                    except yaml.YAMLError:
+                        value = text
+                    found = (value, f"given as -p {arg}")
+    return found
+
+
+def override_message(node_name: str, specs: Sequence[ParamSpec], argv: Sequence[str], exc: Exception) -> str:
+    """One line for an override rclpy refused when declaring (wrong type, out of range)."""
+    by = {s.name: s for s in specs}
+    text = str(exc)
+    pname = text.rsplit(": ", 1)[-1].strip()
+    spec = by.get(pname)
+    if spec is None:
+        return f"start-up parameters rejected: {text}; check --params-file / -p"
+    src = _override(node_name, argv, pname)
+    if src is not None:
+        value, where = src
+        try:
+            spec.check(value, node_name)
+        except ParameterError as own:
+            return f"{own} ({where}); correct it and start the node again"
+        return f"parameter '{pname}' of node '{node_name}' refused by rclpy: {text} ({where})"
+    return f"parameter '{pname}' of node '{node_name}' refused by rclpy: {text}; check --params-file / -p"
+
+
+def unknown_overrides(node_name: str, specs: Sequence[ParamSpec], argv: Sequence[str]) -> list[str]:
+    """Warnings for parameters the command line sets for this node that it does not declare
+    (rcl ignores them silently: usually a misspelt name)."""
+    known = {s.name for s in specs} | {"use_sim_time", "start_type_description_service"}
+    out = []
+    for path in params_files(argv):
+        try:
+            vals = load_param_file(path, node_name)
+        except ParameterError:
+            continue
+        for k in sorted(vals):
+            if k not in known and not k.startswith("qos_overrides"):
+                out.append(f"--params-file {path} sets '{k}', which node '{node_name}' does not declare "
+                           f"(ignored); its parameters: {', '.join(sorted(s.name for s in specs)) or 'none'}")
+    for k, text in _param_assignments(argv, node_name):
+        if k not in known and not k.startswith("qos_overrides"):
+            out.append(f"-p {k}:={text}: node '{node_name}' declares no parameter '{k}' (ignored)")
+    return out
 
 
 class ComponentBinding:
@@ -213,7 +471,8 @@ class ComponentBinding:
     Creates a publisher per ``publishes`` port, a subscription per
     ``subscribes`` port, a timer at ``component.period`` on the node clock
     (if the component has one), a service per ``services`` port, and the
-    on-set-parameters callback. Used by :func:`run_component`; usable on its
+    on-set-parameters callback (validation) and the post-set-parameters
+    callback (the change, once rclpy has accepted it). Used by :func:`run_component`; usable on its
     own to host a component on a node made elsewhere (tests, composition).
 
     Parameters
@@ -265,6 +524,7 @@ class ComponentBinding:
             self.timer = node.create_timer(period, self._on_timer, clock=self._clock)
 
         node.add_on_set_parameters_callback(self.on_set_parameters)
+        node.add_post_set_parameters_callback(self.on_parameters_set)
 
     # -- time and output ------------------------------------------------------
     def now(self) -> int:
@@ -317,21 +577,48 @@ class ComponentBinding:
 
         return callback
 
+    def _own_changes(self, parameters: Sequence[Any]) -> dict[str, Any]:
+        own = {p.name for p in self.component.parameters}
+        return {p.name: _python_value(p.value) for p in parameters if p.name in own}
+
     def on_set_parameters(self, parameters: Sequence[Any]) -> Any:
-        """rclpy on-set-parameters callback: validate and apply through the component."""
+        """rclpy on-set-parameters callback: validate through the component, change nothing.
+
+        rclpy may still refuse the set after this returns (another on-set
+        callback, or, with ``set_parameters``, each parameter on its own):
+        the change is applied only in :meth:`on_parameters_set`.
+        """
         from rcl_interfaces.msg import SetParametersResult
 
-        own = {p.name for p in self.component.parameters}
-        changes = {p.name: _python_value(p.value) for p in parameters if p.name in own}
+        changes = self._own_changes(parameters)
         if changes:
-            period = self.component.period
             try:
-                self.component.set_parameters(changes)
+                self.component.check_parameters(changes)
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
-            if self.timer is not None and self.component.period != period:
-                self.timer.timer_period_ns = int(round(self.component.period * 1e9))
         return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, parameters: Sequence[Any]) -> None:
+        """rclpy post-set-parameters callback: rclpy has stored the set; apply it.
+
+        Checked again against the component's current state (the same check
+        :meth:`on_set_parameters` passed), then applied, and the timer
+        period follows ``period_param``.
+        """
+        changes = self._own_changes(parameters)
+        if not changes:
+            return
+        period = self.component.period
+        try:
+            self.component.apply_parameters(self.component.check_parameters(changes))
+        except ParameterError as exc:  # cannot be refused any more: say so loudly
+            self.node.get_logger().error(
+                f"parameters {', '.join(sorted(changes))} were accepted but could not be applied: {exc}; "
+                "set them again"
+            )
+            return
+        if self.timer is not None and self.component.period != period:
+            self.timer.timer_period_ns = int(round(self.component.period * 1e9))
 
 
 # -- parameters -------------------------------------------------------------------
