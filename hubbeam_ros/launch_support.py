@@ -72,12 +72,38 @@ def graph_nodes(simulated: bool = True) -> list[LaunchNode]:
     return [LaunchNode(n.name, n.executable, [str(param_file(n.name))]) for n in _graph(simulated)]
 
 
-def record_command(namespace: str, bag: str) -> list[str]:
-    """``ros2 bag record`` of the graph's topics (MCAP), under ``namespace``."""
+def record_command(namespace: str, bag: str = "", *, stem: str = "bags/rosbag2", now: float | None = None) -> list[str]:
+    """``ros2 bag record`` of the graph's topics (MCAP), under ``namespace``.
+
+    ``bag`` names the bag directory; it must not exist yet (rosbag2 would
+    refuse it once the graph runs; this fails before anything starts). When
+    ``bag`` is empty each recording gets its own new directory,
+    ``<stem>_YYYY_MM_DD-HH_MM_SS`` (rosbag2's own naming; local time
+    ``now``, default the current time), with ``-2``, ``-3``, ... appended if
+    that one exists, so a second ``record:=true`` launch never collides with
+    the first.
+    """
+    import os
+    import time
+
+    bag = (bag or "").strip()
+    if bag:
+        if os.path.exists(bag):
+            raise FileExistsError(
+                f"bag directory {bag} exists; name a new one (bag:=DIR), or leave bag unset "
+                "for a new timestamped directory"
+            )
+        out = bag
+    else:
+        base = f"{stem}_{time.strftime('%Y_%m_%d-%H_%M_%S', time.localtime(now))}"
+        out, k = base, 1
+        while os.path.exists(out):
+            k += 1
+            out = f"{base}-{k}"
     ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
     topics = [f"{ns}/{t}" for t in ("encoder", "strain", "psd", "motor/cmd", "coarse/cmd", "fine/cmd",
                                      "plant/truth", "pointing/status")] + ["/diagnostics", "/tf", "/tf_static"]
-    return ["ros2", "bag", "record", "-s", "mcap", "-o", bag, *topics]
+    return ["ros2", "bag", "record", "-s", "mcap", "-o", out, *topics]
 
 
 def robot_description() -> str:
