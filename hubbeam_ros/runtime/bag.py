@@ -34,6 +34,20 @@ too (:meth:`TopicData.messages`, lazily). Plain MCAP bags are read by
 :func:`hubbeam_ros.runtime.mcap.mcap_scan`, others through rosbags' Reader;
 flat types are decoded column-wise by
 :func:`hubbeam_ros.runtime.cdr.decode_columns`.
+
+Damaged and unfinished bags
+---------------------------
+A bag reads as far as it can and says what is wrong, one warning per damaged
+region (``warning: bag FILE: offset N: what``, logger ``hubbeam_ros.bag``,
+also in ``BagData.warnings``/``damage``): an MCAP chunk that fails to
+decompress or its CRC is skipped; a record that cannot be framed is skipped
+to the next chunk that parses; a file cut mid-chunk yields the part that is
+there. A bag without metadata.yaml, one whose recorder was killed
+(metadata.yaml says ``hubbeam.state: recording``) or one rosbags cannot
+open is read by scanning its storage files, as ``ros2 bag reindex`` would;
+a damaged sqlite3 file is read by sqlite, else page by page. Only when
+nothing at all can be read is :class:`~hubbeam_ros.errors.BagDamagedError`
+raised (the CLI exits 2 with it).
 """
 
 from __future__ import annotations
@@ -905,6 +919,9 @@ def _salvage(bagdir: Path, meta: Mapping[str, Any] | None) -> _SalvageSource:
     """Read every storage file of ``bagdir`` by scanning it; raise BagDamagedError if nothing is read."""
     files = _storage_files(bagdir, meta)
     damage: list[Damage] = []
+    for name in (meta or {}).get("relative_file_paths") or []:
+        if not (bagdir / str(name)).is_file():
+            damage.append(Damage(str(bagdir / str(name)), -1, "listed in metadata.yaml but missing"))
     conns: list[Connection] = []
     per_topic: dict[str, tuple[list[int], list[bytes]]] = {}
     meta_types = _meta_types(meta)

@@ -9,7 +9,14 @@
   data and summary CRCs.
 - :func:`mcap_scan` reads the messages of some topics from MCAP files in file
   order, decompressing chunks (zstd, lz4) in turn; several times faster than a
-  time-merged read.
+  time-merged read. :func:`mcap_read` (which it uses) also returns schemas and
+  channels and tolerates damage: chunks that fail to decompress or their CRC
+  are skipped, unframeable records skipped to the next chunk that parses, a
+  file cut mid-chunk read up to the cut; each damaged region is one
+  :class:`Damage` (file, offset, what).
+
+Chunks close at 1 MiB or 1 s of log time and are flushed as they close, so a
+file whose writer was killed holds every chunk but the last second's.
 """
 
 from __future__ import annotations
