@@ -10,7 +10,6 @@ own stream reader) and sqlite3, never with the reader under test.
 from __future__ import annotations
 
 import io
-import os
 import shutil
 import signal
 import sqlite3
