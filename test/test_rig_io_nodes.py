@@ -53,14 +53,14 @@ def test_jittery_late_and_backward_ticks_advance_whole_periods_with_a_monotonic_
     node = PlantSim({"plant": STANDIN, "seed": 0, "initial_angle": 0.1})
     rng = np.random.default_rng(0)
     stamps = []
-    now = 1 * MS
-    node.on_timer(now)
-    for k in range(300):
-        now += MS + int(rng.uniform(-0.3, 0.3) * MS)  # timer jitter
+    base = 1 * MS
+    node.on_timer(base)
+    for k in range(1, 301):
         if k == 100:
-            now += 3 * MS  # a late tick: three periods missed
+            base += 3 * MS  # the timer stalls: three periods missed
         if k == 200:
-            now -= 50 * MS  # the wall clock steps back (NTP)
+            base -= 50 * MS  # the wall clock steps back (NTP)
+        now = base + k * MS + int(rng.uniform(-0.3, 0.3) * MS)  # timer jitter, not accumulating (as rcl timers)
         stamps.append(truth_of(node.on_timer(now)).stamp_ns)
     d = np.diff(stamps)
     assert np.all(d > 0) and np.all(d % MS == 0)  # whole periods, never backwards

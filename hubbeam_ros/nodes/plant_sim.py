@@ -85,7 +85,8 @@ class PlantSim(NodeComponent):
         self.voltage = 0.0
         self.switches: list[tuple[int, float]] = []  # (offset ns into the current period, volts)
         self.t_plant: int | None = None  # the plant's sample time (stamp of the last truth), ns
-        self.last_tick: int | None = None  # node clock at that tick
+        self.anchor = 0  # node clock of the plant's sample 0 (real time)
+        self.k = 0  # samples since then
         self.samples = 0
         self.overruns = 0
         self.clock_jumps = 0
@@ -139,7 +140,7 @@ class PlantSim(NodeComponent):
             self.switches = [(0, v)]
             self.commanded = True
             return self._lockstep_next(now)
-        offset = 0 if self.last_tick is None else now - self.last_tick
+        offset = 0 if self.t_plant is None else now - (self.anchor + self.k * self.period_ns)
         self.switches.append((int(round(offset / _QUANTUM_NS)) * _QUANTUM_NS, v))
         return []
 
@@ -167,24 +168,24 @@ class PlantSim(NodeComponent):
                 self.lockstep_timeouts += 1
                 return self._lockstep_next(now)
             return []
+        P = self.period_ns
         if self.t_plant is None:
-            self.t_plant, self.last_tick = now, now
+            self.t_plant, self.anchor, self.k = now, now, 0
             return self._truth() + self._diag(now)
-        raw = (now - self.last_tick) / self.period_ns
-        n = int(round(raw))
-        if n < 1:
-            n = 1
-            if raw < 0:
-                self.clock_jumps += 1  # the clock stepped back: one period
-        elif n > self.params["max_catch_up"]:
+        # the plant's k-th sample instant is anchor + k P on the node clock (a fixed grid: a tick's jitter,
+        # under half a period, never accumulates); advance to the grid instant nearest to now
+        n = (now - self.anchor + P // 2) // P - self.k
+        if n < 0 or n > self.params["max_catch_up"]:
+            # the clock stepped back (NTP) or far ahead (a stall): one period, and the grid starts again here
             self.clock_jumps += 1
             n = 1
+            self.anchor = now - (self.k + 1) * P
         elif n > 1:
             self.overruns += n - 1
-        # switches were recorded relative to the last tick; the period(s) start there
+        n = max(1, n)
         self._advance(n)
-        self.t_plant += n * self.period_ns
-        self.last_tick = now
+        self.k += n
+        self.t_plant += n * P
         return self._truth() + self._diag(now)
 
     def _diag(self, now: int) -> Publish:
