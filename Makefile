@@ -12,6 +12,8 @@
 #   make venv            only create/update .venv
 #   make clean           remove build products (keeps the venvs); distclean removes those too
 #   make ros-shell       print how to get the test environment in a shell
+#   make ros-demo        the sim graph on real rclpy + DDS for 40 s; summary in bags/ros-demo
+#                        (DURATION= INITIAL_ANGLE= SEED= PLANT= LAYOUT=rig|nodes|lockstep GRAPH=sim|bench)
 
 SHELL := bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -46,10 +48,10 @@ DEMO_ARGS ?= --initial-angle 0.3 --out $(DEMO_OUT) --json $(DEMO_OUT)/summary.js
 COLCON ?= $(PY) -m colcon
 COLCON_ARGS ?=
 
-.PHONY: help venv test demo bench test-bench-env colcon clean distclean ros-env ros-ws ros-shell
+.PHONY: help venv test demo bench test-bench-env colcon clean distclean ros-env ros-ws ros-shell ros-demo
 
 help:
-	@sed -n '3,16s/^#//p' Makefile
+	@sed -n '3,18s/^#//p' Makefile
 
 # ---- virtual environments ------------------------------------------------
 # A venv is made once; its .installed stamp is redone when the requirements
@@ -160,6 +162,24 @@ endif
 test: $(VENV)/.installed $(TEST_PREREQS)
 	@start=$$(date +%s); rc=0; ( $(TEST_ENV) $(PY) -m pytest $(PYTEST_ARGS) ) || rc=$$?; \
 	echo "make test: pytest took $$(( $$(date +%s) - start )) s (ROS 2: $(ROS_KIND))"; exit $$rc
+
+# the sim graph on real rclpy + Cyclone DDS, wall-clock real time (see README "On real ROS 2")
+ROS_DEMO_OUT ?= bags/ros-demo
+DURATION ?= 40
+INITIAL_ANGLE ?= 0.3
+SEED ?= 0
+PLANT ?= hubbeam_ros.rig.standin:make_standin
+LAYOUT ?= rig
+GRAPH ?= sim
+ros-demo: $(VENV)/.installed $(TEST_PREREQS)
+ifeq ($(ROS_KIND),none)
+	@echo "make ros-demo: no ROS 2 core here (neither $(ROS_SHARED) nor $(ROS_OPT)); see README" >&2; exit 1
+else
+	rm -rf -- "$(ROS_DEMO_OUT)"
+	$(ROS_ENV) export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( $$$$ % 90 + 5 ))}; \
+	  $(PY) -m hubbeam_ros.runtime.ros_demo --graph $(GRAPH) --layout $(LAYOUT) --duration $(DURATION) \
+	  --initial-angle $(INITIAL_ANGLE) --seed $(SEED) --plant $(PLANT) --out $(ROS_DEMO_OUT)
+endif
 
 demo: $(VENV)/.installed
 	@test -n "$(DEMO_OUT)"
