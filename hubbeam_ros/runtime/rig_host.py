@@ -324,6 +324,7 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
         print(f"rig_host: {RCLPY_MISSING} ({exc})", file=sys.stderr)
         return 2
     host = None
+    th = None
     code = 0
     try:
         rclpy.init(args=["rig_host", *ros_args])
@@ -343,13 +344,16 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
             raise host.error
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ParameterError, HubbeamError) as exc:
-        print(f"rig_host: {exc}", file=sys.stderr)
-        code = 1
-    except Exception as exc:  # noqa: BLE001 - rclpy's own parameter and rcl errors: one line, no traceback
+    except Exception as exc:  # noqa: BLE001
         name = type(exc).__name__
-        if name in ("ParameterException", "InvalidParameterTypeException", "InvalidParameterValueException",
-                    "RCLError", "ParameterNotDeclaredException", "ParameterUninitializedException"):
+        if not rclpy.ok():  # a SIGINT/SIGTERM while starting (rclpy's handler shut the context): a stop
+            code = 0
+        elif isinstance(exc, (ParameterError, HubbeamError)):
+            print(f"rig_host: {exc}", file=sys.stderr)
+            code = 1
+        elif name in ("ParameterException", "InvalidParameterTypeException", "InvalidParameterValueException",
+                      "RCLError", "ParameterNotDeclaredException", "ParameterUninitializedException"):
+            # rclpy's own parameter and rcl errors: one line, no traceback
             print(f"rig_host: {name}: {exc}", file=sys.stderr)
             code = 1
         else:
@@ -360,6 +364,8 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not break the teardown
         if host is not None:
             host.stop.set()
+            if th is not None:
+                th.join(timeout=5.0)  # the loop stops publishing before its nodes go
             host.destroy()
         try:
             rclpy.try_shutdown()
