@@ -5,9 +5,11 @@
   Python without rosbags) is one line naming the node, the parameter or
   file and what to do, a non-zero exit code and no traceback;
 * every node of the simulated graph, running with the others (1 kHz traffic),
-  exits 0 on SIGINT (sent twice, as Ctrl-C of ``ros2 launch`` does: the
-  terminal's and launch's own) or SIGTERM; rig_tf_publisher, which ended in
-  ``RCLError: failed to initialize wait set`` before, is stopped repeatedly;
+  exits 0 on SIGINT or SIGTERM, sent again every 0.1 s until it has exited
+  (Ctrl-C of ``ros2 launch`` is the terminal's SIGINT and launch's own; a
+  second one during the clean-up or the interpreter's exit killed nodes
+  with -2); rig_tf_publisher, which ended in ``RCLError: failed to
+  initialize wait set`` before, is restarted and stopped four times;
 * a run-time change is checked in rclpy's on-set callback and applied in the
   post-set one: a set that another on-set callback refuses changes nothing;
 * two recordings with the default ``bag`` get two directories.
@@ -81,11 +83,19 @@ def _killpg(p: rh.RosProcess, sig: int) -> None:
         pass
 
 
-def _ctrl_c(p: rh.RosProcess) -> None:
-    """What Ctrl-C of ``ros2 launch`` does to a node: the terminal's SIGINT, then launch's."""
-    _killpg(p, signal.SIGINT)
-    time.sleep(0.02)
-    _killpg(p, signal.SIGINT)
+def _stop_repeatedly(procs: list[tuple[rh.RosProcess, int]], timeout: float = 60.0) -> dict[str, int | None]:
+    """Send each process its signal, then again every 0.1 s while it lives: Ctrl-C of ``ros2 launch``
+    is the terminal's SIGINT and launch's own, and a user presses Ctrl-C more than once; none of them,
+    whenever it comes (start-up, clean-up, interpreter exit), may make the node fail."""
+    for p, sig in procs:
+        _killpg(p, sig)
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and any(p.alive() for p, _ in procs):
+        time.sleep(0.1)
+        for p, sig in procs:
+            if p.alive():
+                _killpg(p, sig)
+    return {f"{p.name} ({signal.Signals(sig).name})": p.wait(1.0) for p, sig in procs}
 
 
 # -- start-up failures -------------------------------------------------------------------
@@ -169,27 +179,18 @@ def test_every_node_exits_0_on_ctrl_c_or_sigterm_while_the_graph_runs(ros_proces
         _wait_running(p)
     time.sleep(2.0)  # plant_sim's 1 kHz samples flow through drivers, controllers, supervisor
     # rig_tf_publisher (1 kHz strain in, 50 Hz /tf out) restarted and stopped again and again
-    restarts = []
+    bad = []
     for k in range(4):
         p = procs.pop(NODE) if NODE in procs else ros_processes.node(NODE, ns)
         _wait_running(p)
         time.sleep(0.1 * k)
-        if k % 2:
-            _killpg(p, signal.SIGTERM)
-        else:
-            _ctrl_c(p)
-        restarts.append(("SIGTERM" if k % 2 else "SIGINT x2", p, p.wait(30.0)))
-    stopped = []
-    for i, (name, p) in enumerate(procs.items()):
-        if i % 2:
-            _killpg(p, signal.SIGTERM)
-            stopped.append(("SIGTERM", p))
-        else:
-            _ctrl_c(p)
-            stopped.append(("SIGINT x2", p))
-    results = restarts + [(how, p, p.wait(30.0)) for how, p in stopped]
-    bad = [f"{p.name} after {how}: exit {rc}\n{p.tail(15)}" for how, p, rc in results
-           if rc != 0 or "Traceback" in p.output()]
+        ((what, rc),) = _stop_repeatedly([(p, signal.SIGTERM if k % 2 else signal.SIGINT)]).items()
+        if rc != 0 or "Traceback" in p.output():
+            bad.append(f"{what}, stop {k + 1}: exit {rc}\n{p.tail(15)}")
+    rest = [(p, signal.SIGTERM if i % 2 else signal.SIGINT) for i, p in enumerate(procs.values())]
+    for (p, _), (what, rc) in zip(rest, _stop_repeatedly(rest).items()):
+        if rc != 0 or "Traceback" in p.output():
+            bad.append(f"{what}: exit {rc}\n{p.tail(15)}")
     assert not bad, "\n".join(bad)
 
 

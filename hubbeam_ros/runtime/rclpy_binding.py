@@ -161,8 +161,9 @@ def run_component(
     SIGINT handler is replaced by one that only notes the signal
     (:class:`_StopSignals`), so no KeyboardInterrupt can break the start-up
     or the clean-up (``ros2 launch`` forwards a second SIGINT after the
-    terminal's); a signal before the context exists stops the start-up at
-    the next step.
+    terminal's), and after a signal both are ignored until the process has
+    exited; a signal before the context exists stops the start-up at the
+    next step.
 
     Parameters
     ----------
@@ -298,11 +299,17 @@ class _StopSignals:
             self.signalled = signum
 
     def restore(self) -> None:
+        """Previous handlers back; after a signal, SIGINT and SIGTERM ignored instead.
+
+        The process is then about to exit, and Python's finalisation resets
+        every signal that has a Python handler to SIG_DFL (``_PySignal_Fini``),
+        so the second SIGINT ``ros2 launch`` sends would kill the exiting node
+        (exit code -2, "process has died"); an ignored signal stays ignored.
+        """
         import signal
 
-        if self.signalled is None:
-            for sig, handler in self._previous.items():
-                signal.signal(sig, handler)
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler if self.signalled is None else signal.SIG_IGN)
         self._previous = {}
 
 
