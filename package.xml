@@ -37,6 +37,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-psutil</exec_depend>
   <!-- Pip-only libraries: these rosdep keys exist in rosdistro's
        rosdep/python.yaml (pip installers). `mcap` (the Python MCAP library)
        has no rosdep key; it comes from the venv (requirements-ros.txt), see

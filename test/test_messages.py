@@ -61,7 +61,7 @@ def test_package_files_declare_every_interface():
     files = sorted(p.relative_to(MSG_DEFS).as_posix() for p in MSG_DEFS.glob("*/*.*") if p.suffix in (".msg", ".srv"))
     assert files == sorted(
         ["msg/StrainGauges.msg", "msg/PsdSpot.msg", "msg/MotorCommand.msg", "msg/PlantTruth.msg",
-         "msg/PointingStatus.msg", "msg/StageCommand.msg", "msg/StageRequest.msg", "srv/Point.srv"]
+         "msg/PointingStatus.msg", "msg/StageCommand.msg", "msg/StageRequest.msg", "msg/DaqSample.msg", "srv/Point.srv"]
     )
     for f in files:
         assert f'"{f}"' in cmake, f

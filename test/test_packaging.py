@@ -47,8 +47,10 @@ NODES = (
     "fine_controller",
     "supervisor",
     "rig_tf_publisher",
+    "daq",
+    "amplifier_driver",
 )
-EXPECTED_SCRIPTS = {"hubbeam": "hubbeam_ros.cli:main"} | {
+EXPECTED_SCRIPTS = {"hubbeam": "hubbeam_ros.cli:main", "rig_host": "hubbeam_ros.runtime.rig_host:main"} | {
     n: f"hubbeam_ros.nodes.{n}:main" for n in NODES
 }
 
@@ -66,6 +68,7 @@ PY_LIBS = {
     "control": ("control", "python-control-pip"),
     "rosbags": ("rosbags", "python3-rosbags-pip"),
     "mcap": ("mcap", None),
+    "psutil": ("psutil", "python3-psutil"),
 }
 #: Modules the code may import as fallbacks without declaring them: each
 #: arrives with a declared dependency (or the interpreter).
@@ -75,7 +78,7 @@ PROVIDED_BY = {
     "zstandard": "mcap",
 }
 #: Libraries Ubuntu 24.04 packages; the rest are pip-only on the bench.
-APT_LIBS = {"numpy", "scipy", "yaml", "matplotlib"}
+APT_LIBS = {"numpy", "scipy", "yaml", "matplotlib", "psutil"}
 
 
 # ---- helpers -----------------------------------------------------------------
