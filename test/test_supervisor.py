@@ -290,3 +290,17 @@ def test_a_loop_that_cannot_keep_its_rate_brakes_the_hub_to_rest_then_faults():
     assert braking[0] < -0.3 and max(abs(u) for u in braking) <= 3.0 + 1e-9  # opposes +0.3 rad/s, bounded
     assert sup.phase is Phase.FAULT and cmds[-1][1] == 0.0 and abs(omega) < 0.002
     assert "rest" in sup.status()["fault_reason"]
+
+
+def test_a_lost_first_encoder_reading_defers_the_coarse_start_instead_of_starting_from_nan():
+    """The transport sweep found it: the first released sample had its encoder reading lost, and the
+    coarse start request carried hub_angle NaN. The start waits for a sample with the hub angle."""
+    from hubbeam_ros.control.supervisor import Phase, Supervisor
+    from hubbeam_ros.rig import load_rig
+
+    sup = Supervisor(load_rig(), {"autostart": True})
+    sup.step(0.001, psd_valid=False, psd_x=None, hub_angle=None, strain_a=0.0, strain_b=0.0, coarse_cmd=0.0, fine_cmd=0.0)
+    assert sup.phase is Phase.IDLE and sup.take_requests() == []
+    sup.step(0.002, psd_valid=False, psd_x=None, hub_angle=0.3, strain_a=0.0, strain_b=0.0, coarse_cmd=0.0, fine_cmd=0.0)
+    (rq,) = sup.take_requests()
+    assert sup.phase is Phase.COARSE and rq.action == "start" and rq.hub_angle == 0.3

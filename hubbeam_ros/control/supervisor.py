@@ -364,7 +364,10 @@ class Supervisor:
             self._psd_x = float(psd_x) if (psd_valid and psd_x is not None) else float("nan")
         self._loop_health(t, hub_angle)
         # --- operator commands
-        if self._pending_cmd is not None and self._phase not in (Phase.FAULT, Phase.BRAKE):
+        # a coarse start needs the hub angle: a lost first encoder reading defers it to the next sample
+        hub_known = _finite(self._hub)
+        if (self._pending_cmd is not None and self._phase not in (Phase.FAULT, Phase.BRAKE)
+                and (hub_known or self._pending_cmd[0] != "point")):
             cmd, arg = self._pending_cmd
             self._pending_cmd = None
             if cmd == "point":
@@ -375,9 +378,9 @@ class Supervisor:
                     self._go(t, Phase.COARSE, f"point({arg:.6g})")
             elif cmd == "stop" and self._phase is not Phase.IDLE:
                 self._go(t, Phase.IDLE, "stop()")
-        elif self._pending_cmd is not None:
+        elif self._pending_cmd is not None and self._phase in (Phase.FAULT, Phase.BRAKE):
             self._pending_cmd = None
-        if not self._started:
+        if not self._started and hub_known:
             self._started = True
             if p["autostart"] and self._phase is Phase.IDLE:
                 self._go(t, Phase.COARSE, "autostart")
