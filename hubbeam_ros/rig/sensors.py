@@ -84,6 +84,13 @@ class StrainGauges:
         return cls(rig.strain_lsb, rig.strain_fs, rig.strain_noise_lsb * rig.strain_lsb, rng)
 
     def read(self, strain):
+        if isinstance(strain, tuple) and len(strain) == 2 and all(isinstance(v, float) for v in strain):
+            # the drivers' 1 kHz path: the same draws and arithmetic without numpy arrays of two
+            a, b = strain
+            if self.rng is not None and self.noise_rms > 0:
+                na, nb = self.rng.standard_normal(2).tolist()
+                a, b = a + self.noise_rms * na, b + self.noise_rms * nb
+            return np.array([quantize(a, self.lsb, self.full_scale), quantize(b, self.lsb, self.full_scale)])
         s = np.asarray(strain, dtype=float)
         if self.rng is not None and self.noise_rms > 0:
             s = s + self.noise_rms * self.rng.standard_normal(s.shape)
