@@ -125,6 +125,8 @@ class SampleSync:
             raise ValueError("SampleSync needs period_ns > 0 and deadline >= 1")
         self.topics = tuple(topics)
         self.period_ns = int(period_ns)
+        self._half = self.period_ns // 2
+        self._n = len(self.topics)
         self.deadline = int(deadline)
         self._pending: dict[int, tuple[int, dict[str, Any]]] = {}
         self._last: dict[str, Any] = {}
@@ -142,19 +144,26 @@ class SampleSync:
 
     def offer(self, topic: str, stamp: int, value: Any) -> list[Joined]:
         """Add one reading; return the samples this completes or gives up on, oldest first."""
-        k = (int(stamp) + self.period_ns // 2) // self.period_ns
+        k = (int(stamp) + self._half) // self.period_ns
         if self._released is not None and k <= self._released:
             self.late += 1
             return []
-        entry = self._pending.get(k)
+        pending = self._pending
+        entry = pending.get(k)
         if entry is None:
-            entry = self._pending[k] = (int(stamp), {})
-        entry[1][topic] = value
+            entry = pending[k] = (int(stamp), {})
+        vals = entry[1]
+        vals[topic] = value
         if self._newest is None or k > self._newest:
             self._newest = k
-        n = len(self.topics)
-        if len(entry[1]) < n and k != min(self._pending) and not self._expired():
-            return []  # fast path: nothing can be released yet
+        if len(pending) == 1:  # the usual case: one sample in flight, nothing older waiting
+            if len(vals) < self._n:
+                return []
+            del pending[k]
+            self._released = k
+            self._last.update(vals)
+            self.complete += 1
+            return [Joined(entry[0], vals, ())]
         return self._release()
 
     def _expired(self) -> bool:
