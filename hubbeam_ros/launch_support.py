@@ -102,7 +102,7 @@ def record_command(namespace: str, bag: str = "", *, stem: str = "bags/rosbag2",
             out = f"{base}-{k}"
     ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
     topics = [f"{ns}/{t}" for t in ("encoder", "strain", "psd", "motor/cmd", "coarse/cmd", "fine/cmd",
-                                     "plant/truth", "pointing/status")] + ["/diagnostics", "/tf", "/tf_static"]
+                                     "plant/truth", "pointing/status", "amplifier/applied", "daq/sample")] + ["/diagnostics", "/tf", "/tf_static"]
     return ["ros2", "bag", "record", "-s", "mcap", "-o", out, *topics]
 
 

@@ -323,6 +323,10 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
 
         print(f"rig_host: {RCLPY_MISSING} ({exc})", file=sys.stderr)
         return 2
+    from .rclpy_binding import _StopSignals, missing_module_message
+
+    stop = _StopSignals()  # SIGINT/SIGTERM noted, never raised: no traceback at any point of a stop
+    stop.install()
     host = None
     th = None
     code = 0
@@ -344,9 +348,12 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
             raise host.error
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ImportError as exc:  # a package the hosted nodes need (rosbags, control) is not in this Python
+        print(f"rig_host: {missing_module_message(exc)}", file=sys.stderr)
+        code = 2
     except Exception as exc:  # noqa: BLE001
         name = type(exc).__name__
-        if not rclpy.ok():  # a SIGINT/SIGTERM while starting (rclpy's handler shut the context): a stop
+        if not rclpy.ok() or stop.signalled is not None:  # a SIGINT/SIGTERM while starting (rclpy's handler shut the context): a stop
             code = 0
         elif isinstance(exc, (ParameterError, HubbeamError)):
             print(f"rig_host: {exc}", file=sys.stderr)
@@ -359,9 +366,6 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
         else:
             raise
     finally:
-        import signal
-
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not break the teardown
         if host is not None:
             host.stop.set()
             if th is not None:
@@ -371,6 +375,7 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
             rclpy.try_shutdown()
         except Exception:  # noqa: BLE001
             pass
+        stop.restore()
     return code
 
 
