@@ -1,6 +1,6 @@
 """Bag replay for offline tuning: recorded inputs through a node, with other parameters.
 
-``hubbeam replay BAG --node fine_controller --set fine_controller.hold_rolloff_hz=4``
+``hubbeam replay BAG --node fine_controller --set fine_controller.hold_rolloff_hz=4.0``
 feeds the messages a node subscribes to, as recorded in the bag (in record
 order, on the bag's clock), into a fresh instance of that node with the
 given parameter overrides, and compares what it publishes with what the
