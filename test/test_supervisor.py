@@ -304,3 +304,26 @@ def test_a_lost_first_encoder_reading_defers_the_coarse_start_instead_of_startin
     sup.step(0.002, psd_valid=False, psd_x=None, hub_angle=0.3, strain_a=0.0, strain_b=0.0, coarse_cmd=0.0, fine_cmd=0.0)
     (rq,) = sup.take_requests()
     assert sup.phase is Phase.COARSE and rq.action == "start" and rq.hub_angle == 0.3
+
+
+def test_every_input_late_together_is_a_slow_loop_to_brake_not_a_silent_sensor_to_fault():
+    """At 40 Hz every sample is 25 ms after the last, beyond sensor_timeout (20 ms): the loop is slow,
+    so the supervisor brakes (encoder rate feedback) instead of faulting to a coasting 0 V; a sensor
+    silent while the others keep the rate is still a fault."""
+    from hubbeam_ros.control.supervisor import Phase, Supervisor
+    from hubbeam_ros.rig import load_rig
+
+    rig = load_rig()
+    sup = Supervisor(rig, {"autostart": True})
+    t, theta = 0.0, 0.0
+    for k in range(40):  # 1 s at 40 Hz, the hub turning at 0.1 rad/s
+        t += 0.025
+        theta += 0.1 * 0.025
+        u = sup.step(t, psd_valid=False, psd_x=None, hub_angle=theta, strain_a=0.0, strain_b=0.0,
+                     coarse_cmd=1.0, fine_cmd=0.0)
+    assert sup.phase is Phase.BRAKE and u < 0.0
+    sup2 = Supervisor(rig, {"autostart": True})
+    for k in range(1, 200):  # 1 kHz, but the strain gauges fall silent after 50 ms
+        sup2.step(k * 1e-3, psd_valid=False, psd_x=None, hub_angle=0.0,
+                  strain_a=0.0 if k < 50 else None, strain_b=0.0 if k < 50 else None, coarse_cmd=0.0, fine_cmd=0.0)
+    assert sup2.phase is Phase.FAULT and "strain" in sup2.status()["fault_reason"]

@@ -385,13 +385,16 @@ class Supervisor:
             if p["autostart"] and self._phase is Phase.IDLE:
                 self._go(t, Phase.COARSE, "autostart")
         # --- faults (every phase but FAULT)
+        degraded = self._degraded(t)
         if self._phase is not Phase.FAULT:
             why = self._fault_check(t, hub_angle, strain_a, strain_b, coarse_cmd, fine_cmd)
-            if why:
+            # every input late together is the loop, not a silent sensor: brake rather than coast at 0 V
+            slow_loop = why.startswith("sensor timeout") and (degraded or self._phase is Phase.BRAKE)
+            if why and not slow_loop:
                 self._fault_reason = why
                 self._go(t, Phase.FAULT, why)
         # --- the loop cannot keep its rate: bring the rig to rest
-        if self._phase in (Phase.COARSE, Phase.FINE, Phase.HOLD) and self._degraded(t):
+        if self._phase in (Phase.COARSE, Phase.FINE, Phase.HOLD) and degraded:
             self._go(t, Phase.BRAKE, f"the loop keeps {self.loop_rate:.0f} Hz of {1.0 / self.rig.dt:.0f} Hz over "
                                      f"{p['loop_window']:g} s: braking the hub to rest")
         # --- phase logic
@@ -433,7 +436,7 @@ class Supervisor:
     def _degraded(self, t: float) -> bool:
         """Fewer samples than ``loop_min_rate`` of the nominal over a whole window since the run began."""
         p = self.params
-        if p["loop_min_rate"] <= 0 or t - self._first_t < p["loop_window"] or t - self._since < p["loop_window"]:
+        if p["loop_min_rate"] <= 0 or t - self._first_t < p["loop_window"]:
             return False
         return self.loop_rate < p["loop_min_rate"] / self.rig.dt
 
@@ -446,6 +449,13 @@ class Supervisor:
 
     def _brake(self, t: float) -> float:
         p = self.params
+        last_enc = self._fresh["encoder"]
+        if last_enc is None or t - last_enc > 10 * p["sensor_timeout"]:
+            # braking needs the encoder: without it, 0 V (back EMF still damps the hub)
+            why = f"braking without encoder samples for {t - (last_enc or t):.3f} s: 0 V"
+            self._fault_reason = why
+            self._go(t, Phase.FAULT, why)
+            return 0.0
         w = self.hub_rate_estimate()
         if not _finite(w):
             return 0.0
