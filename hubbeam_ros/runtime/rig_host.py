@@ -186,19 +186,23 @@ class _Host:
 
         return cb
 
-    def _on_set(self, name: str):
-        from rcl_interfaces.msg import SetParametersResult
-
+    def _own_changes(self, name: str, parameters: Sequence[Any]) -> dict[str, Any]:
+        """The changes of ``parameters`` that belong to hosted node ``name`` (not use_sim_time, ...)."""
         from .rclpy_binding import _python_value
 
+        own = {p.name for p in self.comps[name].parameters}
+        return {p.name: _python_value(p.value) for p in parameters if p.name in own}
+
+    def _on_set(self, name: str):
+        """rclpy's on-set callback: the component checks, nothing is applied yet."""
+        from rcl_interfaces.msg import SetParametersResult
+
         def cb(parameters: Sequence[Any]) -> Any:
-            comp = self.comps[name]
-            own = {p.name for p in comp.parameters}
-            changes = {p.name: _python_value(p.value) for p in parameters if p.name in own}
+            changes = self._own_changes(name, parameters)
             if changes:
                 try:
                     with self.lock:
-                        comp.check_parameters(changes)
+                        self.comps[name].check_parameters(changes)
                 except ParameterError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
             return SetParametersResult(successful=True)
@@ -206,13 +210,12 @@ class _Host:
         return cb
 
     def _post_set(self, name: str):
-        from .rclpy_binding import _python_value
+        """rclpy's post-set callback: the whole set was accepted; the component applies it."""
 
         def cb(parameters: Sequence[Any]) -> None:
-            comp = self.comps[name]
-            own = {p.name for p in comp.parameters}
-            changes = {p.name: _python_value(p.value) for p in parameters if p.name in own}
+            changes = self._own_changes(name, parameters)
             if changes:
+                comp = self.comps[name]
                 with self.lock:
                     comp.apply_parameters(comp.check_parameters(changes))
                     if comp.period is not None:
