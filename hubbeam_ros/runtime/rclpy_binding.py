@@ -512,7 +512,11 @@ class ComponentBinding:
             self.publishers[port.topic] = (pub, conv)
 
         handlers = component.handlers()
-        for port in component.subscribes:
+        # rclpy's executor takes ready subscriptions in creation order: commands and requests
+        # (reliable) first, so that a stage request of sample k is handled before a reading of k + 1
+        # that is ready at the same moment (the order the embedded runtime delivers them in)
+        ordered = sorted(component.subscribes, key=lambda p: p.qos == QOS_SENSOR)
+        for port in ordered:
             conv = converters[port.msgtype]
             callback = self._subscription_callback(handlers[port.topic], conv)
             self.subscriptions[port.topic] = node.create_subscription(
