@@ -282,6 +282,8 @@ class EmbeddedRuntime:
         the runtime's own timer heap is not used then. No transport model.
         """
         t = int(t_ns)
+        if self._tr is not None:
+            raise GraphError("fire_timer() is for an outside real-time scheduler and takes no transport model")
         if t < self.now:
             raise GraphError(f"fire_timer at {t} ns is before the clock ({self.now} ns)")
         self.now = t
