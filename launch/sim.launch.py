@@ -14,7 +14,8 @@ Process layouts (hubbeam_ros.launch_support.LAYOUTS):
   supervisor then says so and brings the rig to rest).
 * ``lockstep``: every node its own process, ``plant_sim`` publishes ``/clock``
   and waits for each sample's command, the other nodes run on
-  ``use_sim_time``: repeatable, as fast as the graph allows.
+  ``use_sim_time``: as fast as the graph allows, meant to repeat ``hubbeam sim``
+  (not yet bit for bit: see the README).
 
 Every node reads its parameter file from share/hubbeam_ros/config/; the run's
 settings (seed, initial angle, plant, layout) go to their nodes only, through

@@ -19,7 +19,8 @@ timer's jitter: segment lengths are whole multiples of 0.1 ms, and the
 plant caches their step matrices.
 
 Lock-step (``lockstep: true``): ``plant_sim`` is the clock of a simulation
-that runs across processes as fast as the graph allows and is repeatable.
+that runs across processes as fast as the graph allows (meant to repeat the
+embedded runtime's run; not yet bit for bit, see the README).
 It publishes ``/clock`` with each sample; the other nodes run with
 ``use_sim_time: true``. After publishing sample ``k`` it waits for the
 amplifier's command stamped ``t_k`` and only then advances one period and
