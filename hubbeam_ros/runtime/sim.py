@@ -62,6 +62,31 @@ def build_graph(runtime: EmbeddedRuntime, overrides: Mapping[str, Mapping[str, A
         runtime.add(cls(dict(overrides.get(node.name, {}))), node.name)
 
 
+class _ctrl_c_between_samples:
+    """SIGINT noted while the graph runs (main thread only), acted on by the caller at a safe point."""
+
+    def __init__(self) -> None:
+        self.signalled = False
+        self._previous = None
+
+    def __enter__(self) -> "_ctrl_c_between_samples":
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._note)
+        return self
+
+    def _note(self, signum: int, frame: Any) -> None:
+        self.signalled = True
+
+    def __exit__(self, *exc: Any) -> None:
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
 def run_sim(
     *,
     seed: int = 0,
@@ -131,7 +156,13 @@ def run_sim(
         end_ns = int(round(duration * 1e9))
         cb = (lambda now: progress(now * 1e-9, duration)) if progress else None
         c0 = time.process_time()
-        rt.run_until(end_ns, progress=cb)
+        with _ctrl_c_between_samples() as stop:
+            # in steps of 1 s of rig time: a Ctrl-C takes effect between two deliveries, never
+            # inside a write to the bag (which would leave a record cut in half in the file)
+            while rt.now < end_ns:
+                rt.run_until(min(end_ns, rt.now + 1_000_000_000), progress=cb)
+                if stop.signalled:
+                    raise KeyboardInterrupt
         cpu = time.process_time() - c0
     except BaseException:
         if recorder is not None:
