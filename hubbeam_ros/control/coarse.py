@@ -366,6 +366,17 @@ class CoarseController:
         self._v_prev = 0.0  # command applied over the previous sample
         self._enc_band = self.params["kf_encoder_deadband"] * self.rig.encoder_resolution
         self._veq_prev = 0.0  # the reference's equilibrium command at the previous sample
+        # the 1 kHz step's constants, from the design: input vectors padded to the augmented
+        # state, the gain's columns, and Kx applied to the unit reference once for all k
+        d = self.d
+        self._Bva = np.concatenate([d.Bv, [0.0]])
+        self._Bta = np.concatenate([d.Bt, [0.0]])
+        self._Mk0 = np.ascontiguousarray(d.Mk[:, 0])
+        self._Mk1 = np.ascontiguousarray(d.Mk[:, 1])
+        self._Kxa = np.concatenate([d.Kx, [0.0]])
+        self._kx_unit = (d.x_unit @ d.Kx).tolist()
+        self._w_unit = d.x_unit[:, 1 + d.n].tolist()
+        self._kx0 = float(d.Kx[0])
 
     # -- commands -------------------------------------------------------------
     def start(self, t: float, hub_angle: float, target_angle: float = 0.0) -> None:
@@ -416,8 +427,9 @@ class CoarseController:
         update and returns NaN while active (the supervisor faults on it).
         """
         d = self.d
-        y = np.array([hub_angle, 0.5 * (strain_a + strain_b)], dtype=float)
-        if not np.all(np.isfinite(y)):
+        y0 = float(hub_angle)
+        y1 = 0.5 * (float(strain_a) + float(strain_b))
+        if not (math.isfinite(y0) and math.isfinite(y1)):
             self._u_applied = None
             return float("nan") if self._active else 0.0
         if not self._primed:
@@ -428,18 +440,18 @@ class CoarseController:
                 self._v_prev = self._u_applied
             else:
                 self._v_prev = self._u_cmd
-            xa = d.Aa @ self._xa
-            xa[: d.ns] += d.Bv * self._v_prev - d.Bt * self._tau_model
-            self._xa = xa
+            # (the input vectors padded to the augmented state: one fused update, no slice copies)
+            self._xa = d.Aa @ self._xa + self._Bva * self._v_prev - self._Bta * self._tau_model
         self._u_applied = None
-        innov = y - d.Ca @ self._xa
+        xa = self._xa
+        c0, c1 = (d.Ca @ xa).tolist()
+        e0, e1 = y0 - c0, y1 - c1
         # the encoder reading says only that the hub lies within its count: no correction
         # while the estimate is inside that band (a quantised measurement, not a noisy one)
-        e0 = innov[0]
-        innov[0] = e0 - max(-self._enc_band, min(self._enc_band, e0))
-        self._xa = self._xa + d.Mk @ innov
+        e0 = e0 - max(-self._enc_band, min(self._enc_band, e0))
+        self._xa = xa + self._Mk0 * e0 + self._Mk1 * e1
         self._t = float(t)
-        self._strain_env = max(abs(y[1]), self._strain_env * self._env_decay)
+        self._strain_env = max(abs(y1), self._strain_env * self._env_decay)
         if not self._active:
             self._tau_model = 0.0
             self._veq_prev = 0.0
@@ -448,16 +460,18 @@ class CoarseController:
         k = int(round((t - self._t0) / d.dt))
         k = min(max(k, 0), d.N)
         self._k = k
-        xr = self._delta * d.x_unit[k]
-        xr[0] += self._theta0
-        ur = self._delta * d.u_unit[k] if k < d.N else 0.0
-        w_ref = float(xr[1 + d.n])  # reference hub rate
+        delta = self._delta
+        # the reference x_r = delta x_unit[k] + theta0 e_0, and Kx x_r from its precomputed parts
+        ur = delta * float(d.u_unit[k]) if k < d.N else 0.0
+        w_ref = delta * self._w_unit[k]  # reference hub rate
         tau_c = self._ff_torque * math.tanh(w_ref / self._ff_vel)
         self._tau_model = tau_c
         v_eq = ur + tau_c / self._gm  # the command the model needs on the reference
-        ns = d.ns
-        e_v = self._v_prev - self._veq_prev + self._xa[ns] / self._gm
-        u = self._v_prev + (v_eq - self._veq_prev) - float(d.Kx @ (self._xa[:ns] - xr)) - d.Kv * e_v
+        xa = self._xa
+        kx_x, dist = float(self._Kxa @ xa), float(xa[d.ns])
+        kx_r = delta * self._kx_unit[k] + self._theta0 * self._kx0
+        e_v = self._v_prev - self._veq_prev + dist / self._gm
+        u = self._v_prev + (v_eq - self._veq_prev) - (kx_x - kx_r) - d.Kv * e_v
         self._veq_prev = v_eq
         lim = self.rig.v_max
         self._saturated = abs(u) > lim

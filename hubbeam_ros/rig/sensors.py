@@ -152,8 +152,12 @@ class Dac:
         return cls(rig.dac_lsb, rig.v_max)
 
     def __call__(self, v):
+        if isinstance(v, float):  # the supervisor's 1 kHz path: no numpy on a scalar
+            if not math.isfinite(v):
+                return 0.0  # a NaN or inf command is never sent; the supervisor faults on it
+            return quantize(min(max(v, -self.limit), self.limit), self.lsb, self.limit)
         if np.ndim(v) == 0 and not math.isfinite(float(v)):
-            return 0.0  # a NaN or inf command is never sent; the supervisor faults on it
+            return 0.0
         return quantize(np.clip(v, -self.limit, self.limit), self.lsb, self.limit)
 
 
