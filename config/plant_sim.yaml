@@ -11,3 +11,4 @@
     max_catch_up: 100      # periods: a longer gap between ticks is a clock jump (one period is simulated)
     diagnostics_period: 1.0  # s between the plant's /diagnostics (0: none)
     rig_file: ""           # empty: the package's config/rig.yaml
+    physics: "inline"      # real time: "process" runs the plant in a process of its own (the rig layout does)

@@ -40,11 +40,11 @@ def overrides_file(overrides: dict, directory: str | None = None) -> str:
 
 
 def sim_overrides(seed: int, initial_angle: float, plant: str, lockstep: bool = False,
-                  start_delay: float = 0.0) -> dict:
+                  start_delay: float = 0.0, physics: str = "inline") -> dict:
     """The per-node overrides of a simulated run (the same as ``hubbeam sim``'s, plus the layout's)."""
     o: dict = {
         "plant_sim": {"seed": int(seed), "initial_angle": float(initial_angle), "plant": plant,
-                      "lockstep": bool(lockstep), "start_delay": float(start_delay)},
+                      "lockstep": bool(lockstep), "start_delay": float(start_delay), "physics": physics},
         "encoder_driver": {"seed": int(seed)},
         "strain_driver": {"seed": int(seed)},
         "psd_driver": {"seed": int(seed)},

@@ -8,7 +8,9 @@ Process layouts (hubbeam_ros.launch_support.LAYOUTS):
 * ``rig`` (default): the 1 kHz path (plant_sim, the three drivers, both
   stages, supervisor, amplifier_driver, rig_tf_publisher) in one process,
   ``rig_host``, as ros2_control runs read / update / write; every topic is
-  still on DDS for the outside world; robot_state_publisher apart. Real time.
+  still on DDS for the outside world; robot_state_publisher apart. The
+  plant's physics runs in a process of its own (``plant_sim`` with
+  ``physics: process``), as the rig runs beside the lab PC. Real time.
 * ``nodes``: every node its own process, as ``ros2 run`` of each starts them.
   Real time; on a 2-core PC the loop cannot keep 1 kHz this way (the
   supervisor then says so and brings the rig to rest).
@@ -39,8 +41,11 @@ def _nodes(context):
     if layout not in LAYOUTS:
         raise RuntimeError(f"layout:={layout} is not one of {', '.join(LAYOUTS)}")
     lockstep = layout == "lockstep"
+    # the rig layout runs the plant in a process of its own (as the rig runs beside the lab PC), so that the
+    # physics does not cost the controllers' process; the others compute it in plant_sim's callbacks
     ovr = overrides_file(sim_overrides(int(arg("seed")), float(arg("initial_angle")), arg("plant"),
-                                       lockstep=lockstep, start_delay=float(arg("start_delay"))))
+                                       lockstep=lockstep, start_delay=float(arg("start_delay")),
+                                       physics=arg("physics") if layout == "rig" else "inline"))
     nodes = graph_nodes(simulated=True)
     actions = []
     if layout == "rig":
@@ -69,6 +74,8 @@ def generate_launch_description():
         DeclareLaunchArgument("layout", default_value="rig", description="rig | nodes | lockstep"),
         DeclareLaunchArgument("start_delay", default_value="3.0",
                               description="s the plant waits before its first sample (separate processes connect)"),
+        DeclareLaunchArgument("physics", default_value="process",
+                              description="rig layout: the plant in a process of its own (process) or in rig_host (inline)"),
         DeclareLaunchArgument("record", default_value="false"),
         DeclareLaunchArgument("bag", default_value="", description="bag directory (default: a new timestamped one)"),
         OpaqueFunction(function=_nodes),

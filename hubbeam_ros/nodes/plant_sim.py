@@ -18,6 +18,12 @@ late is applied late, as on the rig. The step costs the same whatever the
 timer's jitter: segment lengths are whole multiples of 0.1 ms, and the
 plant caches their step matrices.
 
+With ``physics: process`` (the ``rig`` layout's choice) the plant runs in a
+process of its own on its own clock (:mod:`hubbeam_ros.rig.daq_process`),
+as the rig runs beside the lab PC: this node forwards each applied voltage
+to it at once and publishes its newest sample at each tick, so the
+physics costs the graph's process nothing.
+
 Lock-step (``lockstep: true``): ``plant_sim`` is the clock of a simulation
 that runs across processes as fast as the graph allows (meant to repeat the
 embedded runtime's run; not yet bit for bit, see the README).
@@ -37,9 +43,10 @@ import math
 import sys
 from typing import Any, Mapping
 
-from ..parameters import ParamSpec
+from ..parameters import ParameterError, ParamSpec
 from ..plugins import PluginError, load_factory
 from . import messages as M
+from ._hardware import open_hardware
 from .base import NodeComponent, Port, Publish, QOS_RELIABLE, QOS_SENSOR, rig_for
 
 PARAMS = (
@@ -52,6 +59,9 @@ PARAMS = (
     ParamSpec("max_catch_up", "int", "real time: most periods one tick advances; a longer gap is a clock jump", 1, 100000),
     ParamSpec("diagnostics_period", "float", "period of the plant's /diagnostics (0: none)", 0.0, 60.0, unit="s"),
     ParamSpec("rig_file", "str", "rig YAML; empty for the package's config/rig.yaml", read_only=True),
+    ParamSpec("physics", "str", "real time: 'inline' (the plant computed in this node's callbacks) or 'process' "
+              "(in a process of its own on its own clock, as a rig runs beside the lab PC; "
+              "hubbeam_ros.rig.daq_process)", read_only=True),
 )
 
 _REQUIRED = ("reset", "advance", "outputs")
@@ -71,13 +81,29 @@ class PlantSim(NodeComponent):
     def __init__(self, overrides: Mapping[str, Any] | None = None) -> None:
         super().__init__(overrides)
         self.rig = rig_for(self.params)
+        self.lockstep = bool(self.params["lockstep"])
+        self.physics = None  # the plant's own process (physics: process)
+        if self.params["physics"] not in ("inline", "process"):
+            raise ParameterError(f"plant_sim: physics {self.params['physics']!r} is neither 'inline' nor 'process'")
+        if self.params["physics"] == "process":
+            if self.lockstep:
+                raise ParameterError("plant_sim: physics 'process' runs on its own clock, in real time; "
+                                     "lock-step needs physics 'inline'")
+            self._init_common()
+            spec = (f"hubbeam_ros.rig.sim_daq:make_sim_daq,seed={int(self.params['seed'])},"
+                    f"initial_angle={float(self.params['initial_angle'])!r},plant={self.params['plant']}")
+            self.physics = open_hardware(spec, self.rig.to_dict(), "source")
+            self.last_counter: int | None = None
+            return
         factory = load_factory(self.params["plant"], "plant")
         self.plant = factory(self.rig.to_dict(), int(self.params["seed"]))
         missing = [m for m in _REQUIRED if not callable(getattr(self.plant, m, None))]
         if missing:
             raise PluginError(f"plant {self.params['plant']} returned an object without {', '.join(missing)}() (see the plant plug-in contract)")
         self.plant.reset(float(self.params["initial_angle"]))
-        self.lockstep = bool(self.params["lockstep"])
+        self._init_common()
+
+    def _init_common(self) -> None:
         if not self.lockstep:  # /clock only in lock-step
             self.publishes = tuple(p for p in type(self).publishes if p.topic != "/clock")
         if self.params["diagnostics_period"] <= 0:
@@ -134,6 +160,9 @@ class PlantSim(NodeComponent):
     def on_message(self, topic: str, msg: Any, now: int) -> Publish:
         c = M.motor_command_values(msg)
         v = c.voltage if math.isfinite(c.voltage) else 0.0
+        if self.physics is not None:
+            self.physics.write(v)  # acts at this instant, in the plant's process
+            return []
         if self.lockstep:
             if self.t_plant is None or c.stamp_ns != self.t_plant:
                 self.switches = [(0, v)]  # a stray command (e.g. the watchdog's 0 V): held from the next period
@@ -156,6 +185,8 @@ class PlantSim(NodeComponent):
             self.first_now = now
         if self.t_plant is None and now - self.first_now < self.params["start_delay"] * 1e9:
             return []
+        if self.physics is not None:
+            return self._from_process(now)
         if self.lockstep:
             if self.t_plant is None:  # the first sample, one period after the start (as in hubbeam sim)
                 self.t_plant = self.period_ns
@@ -189,13 +220,30 @@ class PlantSim(NodeComponent):
         self.t_plant += n * P
         return self._truth() + self._diag(now)
 
+    def _from_process(self, now: int) -> Publish:
+        """physics 'process': publish the plant process's newest sample (its instant, its stamp)."""
+        s = self.physics.read(now)
+        c = int(s["counter"])
+        if self.last_counter is not None:
+            if c == self.last_counter:
+                return []  # no new sample within the wait: nothing new to say
+            self.overruns += max(0, c - self.last_counter - 1)
+        self.last_counter = c
+        self.t_plant = int(s["stamp_ns"])
+        self.samples += 1
+        return [("plant/truth", M.plant_truth_from_outputs(self.t_plant, s["truth"]))] + self._diag(now)
+
     def _diag(self, now: int) -> Publish:
         per = self.params["diagnostics_period"]
         if per <= 0 or (self.last_diag is not None and now - self.last_diag < per * 1e9 - 1):
             return []
         self.last_diag = now
         vals = {"samples": self.samples, "overruns": self.overruns, "clock_jumps": self.clock_jumps,
-                "lockstep_timeouts": self.lockstep_timeouts, "mode": "lockstep" if self.lockstep else "real time"}
+                "lockstep_timeouts": self.lockstep_timeouts, "mode": "lockstep" if self.lockstep else "real time",
+                "physics": self.params["physics"]}
+        if self.physics is not None:
+            vals["physics_stalls"] = int(getattr(self.physics, "stalls", 0))
+            vals["physics_scheduling"] = str(getattr(self.physics, "scheduling", "?"))
         level = "warn" if (self.overruns or self.clock_jumps or self.lockstep_timeouts) else "ok"
         return [("/diagnostics", M.diagnostic_array(self.t_plant, [("hubbeam: plant_sim", level, "simulating", vals, "hubbeam")]))]
 

@@ -19,7 +19,9 @@ a small cache (no matrix exponential per sample, whatever the timing jitter).
 The options of :func:`make_sim_daq` (given after the spec,
 ``hubbeam_ros.rig.sim_daq:make_sim_daq,seed=2,initial_angle=-0.3``):
 ``seed`` (sensor noise and the stand-in's hidden friction), ``initial_angle``
-(rad), ``plant`` (a plant plug-in ``MODULE:FACTORY``, default the stand-in).
+(rad), ``plant`` (a plant plug-in ``MODULE:FACTORY``, default the stand-in),
+``process`` (1, the default: the stand-in in a process of its own,
+:mod:`hubbeam_ros.rig.daq_process`; 0: inside the caller).
 """
 
 from __future__ import annotations
@@ -87,10 +89,7 @@ class SimDaq:
         """
         m = self._clock()
         if self._t0 is None:
-            self._t0 = m
-            self._epoch = int(now_ns) if now_ns is not None else 0
-            self.plant.reset(self.initial_angle)
-            return self._sample()
+            return self.begin(m, int(now_ns) if now_ns is not None else 0)
         target = (m - self._t0) // self.period_ns
         if target <= self.k:
             return dict(self._last)
@@ -107,13 +106,20 @@ class SimDaq:
             self._advance_period()
         return self._sample()
 
-    def write(self, volts: float) -> None:
-        """Hold ``volts`` at the amplifier from now on (saturated at the rig's limit)."""
+    def begin(self, t0_mono_ns: int, epoch_ns: int) -> dict[str, Any]:
+        """Start acquiring: sample 0 (the plant reset, at rest) is at monotonic ``t0_mono_ns``, stamp ``epoch_ns``."""
+        self._t0 = int(t0_mono_ns)
+        self._epoch = int(epoch_ns)
+        self.plant.reset(self.initial_angle)
+        return self._sample()
+
+    def write(self, volts: float, at_ns: int | None = None) -> None:
+        """Hold ``volts`` at the amplifier from now (or monotonic ``at_ns``) on (saturated at the rig's limit)."""
         v = float(volts)
         if not math.isfinite(v):
             v = 0.0
         v = max(-self.rig.v_max, min(self.rig.v_max, v))
-        self._writes.append((self._clock(), v))
+        self._writes.append((self._clock() if at_ns is None else int(at_ns), v))
         self.writes += 1
 
     def close(self) -> None:
@@ -157,10 +163,31 @@ class SimDaq:
         return dict(self._last)
 
 
-def make_sim_daq(rig: Mapping[str, Any] | Rig, options: Mapping[str, Any]) -> SimDaq:
-    """DAQ factory: the stand-in (or ``options['plant']``) behind the DAQ seam, in real time."""
+def make_sim_daq(rig: Mapping[str, Any] | Rig, options: Mapping[str, Any]) -> Any:
+    """DAQ factory: the stand-in (or ``options['plant']``) behind the DAQ seam, in real time.
+
+    With ``process=1`` (the default) the stand-in runs in a process of its own
+    (:class:`~hubbeam_ros.rig.daq_process.SimDaqProcess`), as the rig runs
+    beside the lab PC; ``process=0`` computes it inside the caller, on the
+    caller's time (:class:`SimDaq`).
+    """
     r = rig if isinstance(rig, Rig) else load_rig(rig)
+    if _flag(options.get("process", 1)):
+        from .daq_process import SimDaqProcess
+
+        return SimDaqProcess(r.to_dict(), options)
     seed = int(options.get("seed", 0))
     factory = load_factory(str(options.get("plant", "hubbeam_ros.rig.standin:make_standin")), "plant")
     plant = factory(r.to_dict(), seed)
     return SimDaq(r, plant, seed=seed, initial_angle=float(options.get("initial_angle", 0.3)))
+
+
+def _flag(value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in ("1", "true", "yes", "on"):
+        return True
+    if text in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(f"simulated DAQ option process={value!r}: give 1 (the stand-in in its own process) or 0 (in the caller)")
