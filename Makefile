@@ -13,7 +13,7 @@
 #   make clean           remove build products (keeps the venvs); distclean removes those too
 #   make ros-shell       print how to get the test environment in a shell
 #   make ros-demo        the sim graph on real rclpy + DDS for 40 s; summary in bags/ros-demo
-#                        (DURATION= INITIAL_ANGLE= SEED= PLANT= LAYOUT=rig|nodes|lockstep GRAPH=sim|bench)
+#                        (DURATION= INITIAL_ANGLE= SEED= PLANT= LAYOUT=rig|nodes|lockstep GRAPH=sim|bench PHYSICS=process|inline)
 
 SHELL := bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -170,6 +170,7 @@ INITIAL_ANGLE ?= 0.3
 SEED ?= 0
 PLANT ?= hubbeam_ros.rig.standin:make_standin
 LAYOUT ?= rig
+PHYSICS ?= process
 GRAPH ?= sim
 ros-demo: $(VENV)/.installed $(TEST_PREREQS)
 ifeq ($(ROS_KIND),none)
@@ -177,7 +178,7 @@ ifeq ($(ROS_KIND),none)
 else
 	rm -rf -- "$(ROS_DEMO_OUT)"
 	$(ROS_ENV) export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( $$$$ % 90 + 5 ))}; \
-	  $(PY) -m hubbeam_ros.runtime.ros_demo --graph $(GRAPH) --layout $(LAYOUT) --duration $(DURATION) \
+	  $(PY) -m hubbeam_ros.runtime.ros_demo --graph $(GRAPH) --layout $(LAYOUT) --physics $(PHYSICS) --duration $(DURATION) \
 	  --initial-angle $(INITIAL_ANGLE) --seed $(SEED) --plant $(PLANT) --out $(ROS_DEMO_OUT)
 endif
 

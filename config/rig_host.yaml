@@ -3,5 +3,6 @@
 /**/rig_host:
   ros__parameters:
     internal_decimation: 10   # daq/sample, coarse/cmd, fine/cmd, amplifier/applied over DDS at 100 Hz
-    truth_decimation: 1       # plant/truth over DDS at every sample (scoring a simulated run)
+    truth_decimation: 10      # plant/truth (simulation only, for scoring) over DDS at 100 Hz: an observer at 1 kHz costs a third of a core
     diagnostics_period: 1.0   # s
+    realtime_priority: 50     # SCHED_FIFO priority of the loop thread (as ros2_control); 0: normal scheduling

@@ -254,6 +254,7 @@ def run_component(
         node.get_logger().info(
             f"running {type(binding.component).__name__} as {node.get_fully_qualified_name()}"
         )
+        freeze_startup_objects()
         executor.spin()
         return 0
     except Exception as exc:
@@ -265,6 +266,9 @@ def run_component(
     finally:
         _quietly(executor.shutdown if executor is not None else None)
         _quietly(node.destroy_node if node is not None else None)
+        from ..nodes._hardware import close_all
+
+        _quietly(close_all)  # the DAQ, the DAC, a plant's own process: 0 V and closed
         if initialized:
             _quietly(rclpy.try_shutdown)
         stop.restore()
@@ -311,6 +315,21 @@ class _StopSignals:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler if self.signalled is None else signal.SIG_IGN)
         self._previous = {}
+
+
+def freeze_startup_objects() -> None:
+    """Move what start-up built into the collector's permanent generation (``gc.freeze``).
+
+    A process with rclpy, numpy, scipy and the graph's designs holds about
+    120 000 objects; one full collection of them took 71-75 ms on this
+    project's 2-core machine (three runs), which, when it comes, stalls a
+    1 kHz node for 70 samples. Frozen, they are never walked again; what the
+    callbacks allocate (messages) dies young and is collected cheaply.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
 
 
 def _quietly(step: Callable[[], Any] | None) -> None:

@@ -17,7 +17,8 @@ runtime's delivery, :class:`~hubbeam_ros.runtime.embedded.EmbeddedRuntime`),
 like rclcpp's intra-process communication; every topic a hosted node
 publishes is *also* published over DDS for the rest of the system (bags,
 RViz, the optics bench), the 1 kHz topics that only the graph itself needs at
-a divided rate (``internal_decimation``). Topics a hosted node subscribes to
+a divided rate (``internal_decimation``), and only while someone subscribes
+(checked every :data:`LISTENER_REFRESH` s). Topics a hosted node subscribes to
 but none publishes come in over DDS (for example from a node in another
 process) and are delivered at the next loop step.
 
@@ -54,6 +55,7 @@ import numpy as np
 from ..errors import HubbeamError
 from ..nodes.graph import GRAPH, component_class
 from ..parameters import ParamSpec, ParameterError, check_params, node_defaults
+from ..realtime import set_realtime
 from .embedded import EmbeddedRuntime
 
 __all__ = ["main", "run_rig_host", "HOST_PARAMS", "FULL_RATE_TOPICS", "SIM_NODES", "BENCH_NODES"]
@@ -68,11 +70,17 @@ FULL_RATE_TOPICS = ("encoder", "strain", "psd", "motor/cmd", "plant/truth")
 #: Topics at the graph's rate that only the graph needs; over DDS at a divided rate.
 INTERNAL_TOPICS = ("daq/sample", "coarse/cmd", "fine/cmd", "amplifier/applied")
 
+#: s between two looks at which of the host's DDS publishers have subscribers (a topic without is not written).
+LISTENER_REFRESH = 0.1
+
 HOST_PARAMS = (
     ParamSpec("internal_decimation", "int", "publish the graph-internal 1 kHz topics (daq/sample, coarse/cmd, "
               "fine/cmd, amplifier/applied) over DDS every this many messages (1: all)", 1, 100000, read_only=True),
     ParamSpec("truth_decimation", "int", "publish plant/truth over DDS every this many samples", 1, 100000, read_only=True),
     ParamSpec("diagnostics_period", "float", "period of the host's /diagnostics", 0.1, 60.0, unit="s"),
+    ParamSpec("realtime_priority", "int", "SCHED_FIFO priority of the loop's thread, as ros2_control's "
+              "controller_manager takes (0: normal scheduling); refused without the rtprio right, then a warning",
+              0, 99, read_only=True),
 )
 
 
@@ -130,6 +138,8 @@ class _Host:
         truth = self.rt.resolve("plant/truth")
         from .cdr import cdr_serializer
 
+        self.listened: dict[Any, bool] = {}
+
         for full, (node, p) in produced.items():
             conv = self.conv[p.msgtype]
             pub = node.create_publisher(conv.ros_type, full, qos_profile(p.qos))
@@ -146,6 +156,7 @@ class _Host:
                     continue
                 conv = self.conv[p.msgtype]
                 self.nodes[name].create_subscription(conv.ros_type, full, self._bridge_in(full, conv), qos_profile(p.qos))
+        self.host_node.create_timer(LISTENER_REFRESH, self._refresh_listeners)
         # the schedule: each hosted node's timer period
         self.periods = {n: int(round(c.period * 1e9)) for n, c in self.comps.items() if c.period is not None}
         self.order = list(self.comps)
@@ -156,10 +167,11 @@ class _Host:
     # -- rclpy callbacks (executor thread) ---------------------------------------------
     def _bridge_out(self, pub: Any, serialize: Any, div: int):
         count = [0]
+        self.listened[pub] = True  # until the first look at the graph
 
         def fn(msg: Any, now: int) -> None:
             count[0] += 1
-            if div == 1 or count[0] % div == 1:
+            if (div == 1 or count[0] % div == 1) and self.listened[pub]:
                 try:
                     pub.publish(serialize(msg))
                 except Exception:
@@ -167,6 +179,21 @@ class _Host:
                         raise
 
         return fn
+
+    def _refresh_listeners(self) -> None:
+        """Executor thread, every LISTENER_REFRESH s: which DDS publishers have a subscriber.
+
+        A topic nobody subscribes to is not published (its publisher stays, so it is
+        in the graph and discoverable): a DDS write costs tens of microseconds of the
+        loop's millisecond, and most of the 1 kHz topics have no reader outside a
+        recording. A new subscriber (``ros2 bag record``, ``ros2 topic echo``, RViz)
+        gets the topic from the next look on, within LISTENER_REFRESH.
+        """
+        for pub in list(self.listened):
+            try:
+                self.listened[pub] = pub.get_subscription_count() > 0
+            except Exception:  # noqa: BLE001 - shutting down
+                return
 
     def _bridge_in(self, full: str, conv: Any):
         def cb(msg: Any) -> None:
@@ -232,6 +259,9 @@ class _Host:
             self.stop.set()
 
     def _loop(self) -> None:
+        self.scheduling = set_realtime(int(self.host_params["realtime_priority"]))
+        if not self.scheduling.startswith("fifo"):
+            self.host_node.get_logger().warning(f"loop thread: {self.scheduling}")
         mono0 = time.monotonic_ns()
         wall0 = time.time_ns()
         nxt = {n: p for n, p in self.periods.items()}  # relative to the start
@@ -278,6 +308,7 @@ class _Host:
             "overruns": sum(self.overruns.values()),
             **{f"overruns_{n}": k for n, k in self.overruns.items() if k},
             "cpu_fraction": f"{cpu_s / max(rel * 1e-9, 1e-9):.3f}",
+            "scheduling": getattr(self, "scheduling", "?"),
         }
         level = "warn" if sum(self.overruns.values()) else "ok"
         msg = M.diagnostic_array(now, [("hubbeam: rig_host", level, "loop running", vals, "hubbeam")])
@@ -296,6 +327,22 @@ class _Host:
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - shutting down
                 pass
+
+
+def _quiet_interpreter() -> None:
+    """Keep the interpreter's own pauses off the 1 kHz loop.
+
+    * Everything built at start-up goes to the collector's permanent
+      generation (:func:`~hubbeam_ros.runtime.rclpy_binding.freeze_startup_objects`:
+      a full collection of it took 71-75 ms here, seventy samples).
+    * The GIL changes hands every 0.5 ms instead of 5 ms, so a callback on the
+      executor's thread (a service, a parameter, an inbound topic) delays a
+      loop step by at most that much.
+    """
+    from .rclpy_binding import freeze_startup_objects
+
+    freeze_startup_objects()
+    sys.setswitchinterval(0.0005)
 
 
 def _parse(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
@@ -341,6 +388,10 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
             ex.add_node(node)
         host.host_node.get_logger().info(
             f"hosting {', '.join(host.order)} under {host.namespace} (loop on its own thread; DDS for the outside)")
+        _quiet_interpreter()
+        # the executor's thread holds the GIL for each service, parameter or inbound topic: at the
+        # loop's priority, so that no ordinary thread can preempt it while the loop waits for the GIL
+        set_realtime(int(host.host_params["realtime_priority"]))
         th = threading.Thread(target=host.loop, name="rig_host_loop", daemon=True)
         th.start()
         while rclpy.ok() and not host.stop.is_set():

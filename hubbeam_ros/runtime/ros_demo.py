@@ -38,8 +38,10 @@ def _launch_cmd(a: argparse.Namespace) -> list[str]:
     ns = a.namespace
     if a.graph == "sim":
         return ["ros2", "launch", "hubbeam_ros", "sim.launch.py", f"namespace:={ns}", f"seed:={a.seed}",
-                f"initial_angle:={a.initial_angle}", f"plant:={a.plant}", f"layout:={a.layout}"]
-    daq = f"hubbeam_ros.rig.sim_daq:make_sim_daq,seed={a.seed},initial_angle={a.initial_angle},plant={a.plant}"
+                f"initial_angle:={a.initial_angle}", f"plant:={a.plant}", f"layout:={a.layout}",
+                f"physics:={a.physics}"]
+    daq = (f"hubbeam_ros.rig.sim_daq:make_sim_daq,seed={a.seed},initial_angle={a.initial_angle},plant={a.plant},"
+           f"process={1 if a.physics == 'process' else 0}")
     return ["ros2", "launch", "hubbeam_ros", "bench.launch.py", f"namespace:={ns}", f"daq:={daq}", "autostart:=true"]
 
 
@@ -57,6 +59,8 @@ def _proc_name(p: Any) -> str:
         cmd = p.cmdline()
     except Exception:  # noqa: BLE001 - gone
         return "?"
+    if "hubbeam_ros.rig.daq_process" in cmd:
+        return "plant_physics"
     for c in cmd:
         base = os.path.basename(c)
         if base in ("rig_host", "plant_sim", "daq", "encoder_driver", "strain_driver", "psd_driver", "coarse_controller",
@@ -104,8 +108,13 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     def on_truth(m):
         truth.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.spot_x, time.time_ns()))
 
+    transitions: list[dict[str, Any]] = []
+
     def on_status(m):
-        status.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.phase))
+        st = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        if not status or status[-1][1] != m.phase:
+            transitions.append({"stamp_ns": st, "phase": m.phase, "detail": m.detail})
+        status.append((st, m.phase))
 
     def on_diag(m):
         for s in m.status:
@@ -180,7 +189,9 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     idx = np.searchsorted(sst, st, side="right") - 1
     phases = [sph[i] if i >= 0 else "idle" for i in idx]
     summary: dict[str, Any] = dict(summarize(t, spot, phases, rig))
-    gaps = np.diff(st) // int(round(rig.dt * 1e9)) if st.size > 1 else np.zeros(0)
+    gaps = np.diff(st) // int(round(rig.dt * 1e9)) if st.size > 1 else np.zeros(0, dtype=np.int64)
+    # the rig layout publishes plant/truth every truth_decimation samples (config/rig_host.yaml)
+    truth_every = int(np.median(gaps)) if gaps.size else 1
     age_obs = (np.array([r for _, _, r in truth], dtype=float) - st) * 1e-6
     sup = diags.get("hubbeam: pointing supervisor", {})
     amp = diags.get("hubbeam: amplifier", {})
@@ -188,7 +199,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     plant = diags.get("hubbeam: plant_sim", {})
     daq = diags.get("hubbeam: daq", {})
     summary.update({
-        "graph": a.graph, "layout": a.layout, "seed": a.seed, "initial_angle": a.initial_angle,
+        "graph": a.graph, "layout": a.layout, "physics": a.physics, "seed": a.seed, "initial_angle": a.initial_angle,
         "duration_s": float(t[-1]) if t.size else 0.0, "wall_s": wall,
         "realtime_ratio": (float(t[-1]) / wall) if t.size and wall > 0 else None,
         "latency_ms": {
@@ -202,7 +213,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         },
         "samples": {
             "truth_received": int(st.size),
-            "truth_missing_at_observer": int(np.sum(np.maximum(gaps - 1, 0))),
+            "truth_every_samples": truth_every,
+            "truth_missing_at_observer": int(np.sum(np.maximum(gaps - truth_every, 0)) // max(truth_every, 1)),
             "supervisor_complete": int(sup.get("samples_complete", -1)),
             "supervisor_dropped": int(sup.get("samples_dropped", -1)),
             "supervisor_held": {k[5:]: int(v) for k, v in sup.items() if k.startswith("held_")},
@@ -214,6 +226,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         "rig_host_loop": {k: v for k, v in host.items() if k.startswith("loop_")},
         "cpu": {},
         "orphans_after_stop": orphans,
+        "phase_changes": [{"t": round((c["stamp_ns"] - first) * 1e-9 + rig.dt, 4), "phase": c["phase"],
+                           "detail": c["detail"]} for c in transitions],
         "supervisor_message": sup.get("_message", ""),
     })
     for p in procs:
@@ -237,6 +251,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="ros-demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--graph", choices=("sim", "bench"), default="sim")
     ap.add_argument("--layout", choices=("rig", "nodes", "lockstep"), default="rig")
+    ap.add_argument("--physics", choices=("process", "inline"), default="process",
+                    help="rig layout and bench graph: the stand-in in a process of its own (default) or in rig_host")
     ap.add_argument("--duration", type=float, default=40.0)
     ap.add_argument("--initial-angle", type=float, default=0.3)
     ap.add_argument("--seed", type=int, default=0)
