@@ -327,3 +327,20 @@ def test_every_input_late_together_is_a_slow_loop_to_brake_not_a_silent_sensor_t
         sup2.step(k * 1e-3, psd_valid=False, psd_x=None, hub_angle=0.0,
                   strain_a=0.0 if k < 50 else None, strain_b=0.0 if k < 50 else None, coarse_cmd=0.0, fine_cmd=0.0)
     assert sup2.phase is Phase.FAULT and "strain" in sup2.status()["fault_reason"]
+
+
+def test_a_psd_reading_in_range_without_a_position_is_a_lost_reading_as_for_the_fine_stage(rig):
+    # one policy per input (issue 8): the fine stage treats such a sample as a dropout; so does the
+    # supervisor: counted, ridden through, and only lost_samples in a row leave fine pointing
+    sup, f = _to_fine(rig)
+    settle = sup.params["hold_settle_time"]
+    inside = 0.5 * rig.fine_bound
+    f(int(round(settle / rig.dt)) + 1, x=inside)
+    assert sup.phase is Phase.HOLD
+    u = f(1, x=float("nan"), fine=0.1)  # in_range true, x NaN
+    assert sup.phase is Phase.HOLD and u == pytest.approx(0.1, abs=rig.dac_lsb)
+    assert sup.psd_invalid == 1 and not sup.status()["fault_reason"]
+    m = sup.params["lost_samples"]
+    f(m, x=float("nan"), hub=0.002)
+    assert sup.phase is Phase.COARSE  # sustained: the spot is lost, back to coarse, not a fault
+    assert sup.psd_invalid == 1 + m

@@ -202,6 +202,8 @@ class Supervisor:
         self._out_n = 0
         self._psd_x = float("nan")
         self._psd_valid = False
+        #: PSD readings "in range" without a finite position (each one treated as lost)
+        self.psd_invalid = 0
         self._hub = float("nan")
         self._pending_cmd: tuple[str, Any] | None = None
 
@@ -362,6 +364,12 @@ class Supervisor:
             self._fresh["psd"] = t
             self._psd_valid = bool(psd_valid)
             self._psd_x = float(psd_x) if (psd_valid and psd_x is not None) else float("nan")
+            if self._psd_valid and not _finite(self._psd_x):
+                # one policy for the PSD, as the fine stage's: a reading that says "in range" but carries
+                # no finite position is a lost reading (counted), ridden through, and only a spot lost
+                # for lost_samples in a row sends the pointing back to coarse; it is not a fault
+                self._psd_valid = False
+                self.psd_invalid += 1
         self._loop_health(t, hub_angle)
         # --- operator commands
         # a coarse start needs the hub angle: a lost first encoder reading defers it to the next sample
@@ -492,8 +500,6 @@ class Supervisor:
             s = max(abs(float(strain_a)), abs(float(strain_b)))
             if s > p["fault_strain"]:
                 return f"strain {s * 1e6:.1f} microstrain beyond the limit {p['fault_strain'] * 1e6:.1f}"
-        if self._psd_valid and not _finite(self._psd_x):
-            return "non-finite PSD reading while in range"
         act = self.active
         if act == "coarse" and not _finite(coarse_cmd):
             return "non-finite coarse command"
