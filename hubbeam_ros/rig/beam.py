@@ -16,6 +16,8 @@ to the same mass, and the modal stiffness is ``w^2``.
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -144,7 +146,26 @@ def cantilever_modes(L: float, EI: float, mu: float, m: float, x_d: float, n: in
     wavenumber (scaled by the bare-beam values, 1.875/L, 4.694/L, ...) and
     refined with Brent's method; each root is checked to be a true singular
     point of the matching matrix, not a pole of the determinant.
+
+    The search takes 0.7 s here for two modes, and every model of the graph
+    (plant, stages, supervisor, TF publisher) asks for the same ones: results
+    are kept per process, keyed by the exact arguments, and handed out with
+    read-only arrays (a caller that wants to change one copies it).
     """
+    if n < 1:
+        raise ValueError("n must be >= 1")
+    return _cantilever_modes(float(L), float(EI), float(mu), float(m), float(x_d), int(n))
+
+
+@functools.lru_cache(maxsize=64)
+def _cantilever_modes(L: float, EI: float, mu: float, m: float, x_d: float, n: int) -> CantileverModes:
+    modes = _compute_modes(L, EI, mu, m, x_d, n)
+    for a in (modes.omega, modes.beta, modes.coeffs):
+        a.flags.writeable = False
+    return modes
+
+
+def _compute_modes(L: float, EI: float, mu: float, m: float, x_d: float, n: int) -> CantileverModes:
     if n < 1:
         raise ValueError("n must be >= 1")
 
