@@ -294,6 +294,7 @@ def _child(path: str) -> int:
 
         daq = make_sim_daq(spec["rig"], {**spec["options"], "process": 0})
         P = daq.period_ns
+        _warm_up(daq)
         probe = daq.plant.outputs()
         keys = list(probe) + ["hub_rate", "hub_stuck"]
         if len(_F_BASE) + len(keys) > _NF:
@@ -345,6 +346,20 @@ def _child(path: str) -> int:
             except OSError:
                 pass
         sh.close()
+
+
+def _warm_up(daq: Any) -> None:
+    """Step the plant once over every segment length a period can hold (0.1 ms quanta), at rest and driven.
+
+    A plant that caches its step matrices by length (the stand-in does) then has
+    them before the first sample, instead of computing a matrix exponential per
+    new length (1-3 ms each here) while it should keep its period. ``begin`` resets
+    the plant afterwards, so the run starts where it would have.
+    """
+    q = 100_000
+    for v in (0.0, daq.rig.v_max, -daq.rig.v_max):
+        for k in range(1, daq.period_ns // q + 1):
+            daq.plant.advance(v, k * q * 1e-9)
 
 
 def _publish(sh: _Shared, s: Mapping[str, Any], keys: list[str]) -> None:
