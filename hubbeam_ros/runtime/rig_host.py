@@ -156,7 +156,6 @@ class _Host:
                     continue
                 conv = self.conv[p.msgtype]
                 self.nodes[name].create_subscription(conv.ros_type, full, self._bridge_in(full, conv), qos_profile(p.qos))
-        self.host_node.create_timer(LISTENER_REFRESH, self._refresh_listeners)
         # the schedule: each hosted node's timer period
         self.periods = {n: int(round(c.period * 1e9)) for n, c in self.comps.items() if c.period is not None}
         self.order = list(self.comps)
@@ -181,7 +180,11 @@ class _Host:
         return fn
 
     def _refresh_listeners(self) -> None:
-        """Executor thread, every LISTENER_REFRESH s: which DDS publishers have a subscriber.
+        """Loop thread, every LISTENER_REFRESH s: which DDS publishers have a subscriber.
+
+        (On the loop thread, a few rcl calls, rather than an executor timer: each wake of
+        the executor rebuilds its wait set over every hosted node's services in Python,
+        milliseconds here, with the GIL held.)
 
         A topic nobody subscribes to is not published (its publisher stays, so it is
         in the graph and discoverable): a DDS write costs tens of microseconds of the
@@ -267,6 +270,8 @@ class _Host:
         nxt = {n: p for n, p in self.periods.items()}  # relative to the start
         diag_every = int(self.host_params["diagnostics_period"] * 1e9)
         next_diag = diag_every
+        refresh_every = int(LISTENER_REFRESH * 1e9)
+        next_refresh = 0
         cpu0 = time.process_time()
         while not self.stop.is_set():
             due = min(nxt.values()) if nxt else diag_every
@@ -292,6 +297,9 @@ class _Host:
                     nxt[n] += (missed + 1) * p
                     self.rt.fire_timer(n, max(now, self.rt.now))
                 self.ticks += 1
+                if rel >= next_refresh:
+                    next_refresh = rel + refresh_every
+                    self._refresh_listeners()
                 if rel >= next_diag:
                     next_diag += diag_every
                     self._diagnostics(now, rel, time.process_time() - cpu0)
@@ -395,7 +403,9 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
         th = threading.Thread(target=host.loop, name="rig_host_loop", daemon=True)
         th.start()
         while rclpy.ok() and not host.stop.is_set():
-            ex.spin_once(timeout_sec=0.1)
+            # each wake rebuilds the executor's wait set (milliseconds of Python with the GIL, here):
+            # woken by services, parameters and inbound topics; a stop shuts the context and wakes it too
+            ex.spin_once(timeout_sec=1.0)
         host.stop.set()
         th.join(timeout=2.0)
         if host.error is not None:
