@@ -29,37 +29,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-
-from hubbeam_ros.realtime import set_realtime  # noqa: E402
-
-
-def measure(seconds: float, priority: int) -> dict:
-    sched = set_realtime(priority)
-    n = int(seconds / 0.0006)
-    late = np.empty(n)
-    for i in range(n):
-        t = time.monotonic_ns()
-        time.sleep(0.0005)
-        late[i] = time.monotonic_ns() - t - 500_000
-    late *= 1e-3
-    gaps = []
-    t0 = last = time.monotonic_ns()
-    end = t0 + int(seconds * 1e9)
-    while last < end:
-        now = time.monotonic_ns()
-        if now - last > 100_000:
-            gaps.append(now - last)
-        last = now
-    g = np.asarray(gaps, dtype=float) * 1e-3
-    return {
-        "scheduling": sched,
-        "wakeup_late_us": {"p50": float(np.percentile(late, 50)), "p99": float(np.percentile(late, 99)),
-                           "max": float(late.max())},
-        "lost": {"gaps_over_100us": int(g.size), "longest_ms": float(g.max() * 1e-3) if g.size else 0.0,
-                 "share": float(g.sum() * 1e-6 / seconds)},
-        "seconds": seconds,
-    }
+from hubbeam_ros.realtime import machine_jitter  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--priority", type=int, default=50, help="SCHED_FIFO priority (0: normal scheduling)")
     ap.add_argument("--json", help="also write the figures here")
     a = ap.parse_args(argv)
-    r = measure(a.seconds, a.priority)
+    r = machine_jitter(a.seconds, a.priority)
     w, lost = r["wakeup_late_us"], r["lost"]
     print(f"scheduling: {r['scheduling']}")
     print(f"0.5 ms sleep wakes late by p50 {w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us")

@@ -6,8 +6,10 @@ Used by the rig host's loop thread and by the simulated rig's own process.
 from __future__ import annotations
 
 import os
+import threading
+import time
 
-__all__ = ["set_realtime"]
+__all__ = ["set_realtime", "machine_jitter"]
 
 
 def set_realtime(priority: int) -> str:
@@ -27,3 +29,46 @@ def set_realtime(priority: int) -> str:
         return (f"normal: SCHED_FIFO priority {priority} refused ({exc.strerror}); give this user the rtprio "
                 "right (README, bench section) or expect missed samples on a loaded PC")
     return f"fifo {priority}"
+
+
+def machine_jitter(seconds: float = 3.0, priority: int = 50) -> dict:
+    """Timer wake-up lateness and lost time of this machine (``bench/machine_jitter.py`` prints it).
+
+    Runs on a thread of its own, so that its scheduling class (SCHED_FIFO at
+    ``priority`` where allowed) does not stay with the caller.
+    """
+    out: dict = {}
+    th = threading.Thread(target=lambda: out.update(_jitter(seconds, priority)), name="machine_jitter")
+    th.start()
+    th.join()
+    return out
+
+
+def _jitter(seconds: float, priority: int) -> dict:
+    import numpy as np
+
+    sched = set_realtime(priority)
+    n = int(seconds / 0.0006)
+    late = np.empty(n)
+    for i in range(n):
+        t = time.monotonic_ns()
+        time.sleep(0.0005)
+        late[i] = time.monotonic_ns() - t - 500_000
+    late *= 1e-3
+    gaps = []
+    t0 = last = time.monotonic_ns()
+    end = t0 + int(seconds * 1e9)
+    while last < end:
+        now = time.monotonic_ns()
+        if now - last > 100_000:
+            gaps.append(now - last)
+        last = now
+    g = np.asarray(gaps, dtype=float) * 1e-3
+    return {
+        "scheduling": sched,
+        "wakeup_late_us": {"p50": float(np.percentile(late, 50)), "p99": float(np.percentile(late, 99)),
+                           "max": float(late.max())},
+        "lost": {"gaps_over_100us": int(g.size), "longest_ms": float(g.max() * 1e-3) if g.size else 0.0,
+                 "share": float(g.sum() * 1e-6 / seconds)},
+        "seconds": seconds,
+    }

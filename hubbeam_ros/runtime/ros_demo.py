@@ -94,6 +94,13 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
 
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    from ..realtime import machine_jitter
+
+    # the machine's own ability to keep a 1 ms loop, just before the run: read the run's figures with it
+    machine = machine_jitter(1.0)
+    print(f"ros-demo: machine: 0.5 ms sleeps wake late by p99 {machine['wakeup_late_us']['p99']:.0f} us; "
+          f"{100 * machine['lost']['share']:.1f} % of a spinning thread's time lost, longest gap "
+          f"{machine['lost']['longest_ms']:.1f} ms (bench/machine_jitter.py)", file=sys.stderr)
     log = open(out / "launch.log", "w")
     cmd = _launch_cmd(a)
     print(f"ros-demo: {' '.join(cmd)}", file=sys.stderr)
@@ -226,6 +233,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         "rig_host_loop": {k: v for k, v in host.items() if k.startswith("loop_")},
         "cpu": {},
         "orphans_after_stop": orphans,
+        "machine_before_run": machine,
         "phase_changes": [{"t": round((c["stamp_ns"] - first) * 1e-9 + rig.dt, 4), "phase": c["phase"],
                            "detail": c["detail"]} for c in transitions],
         "supervisor_message": sup.get("_message", ""),
