@@ -15,7 +15,10 @@ plus ``latency`` (per hop, from the nodes' own reports), ``samples`` (lost,
 held, overruns), ``cpu`` (fraction of one core per process) and ``layout``.
 
 ``--duration`` is simulated time: wall time in the real-time layouts, the
-plant's clock in lock-step.
+plant's clock in lock-step. The bench graph starts idle, as on the bench;
+``--point-delay`` s after the DAQ's first sample the observer calls
+``point`` (the summary's times count from that first sample, and
+``point_called_at`` says when pointing began).
 """
 
 from __future__ import annotations
@@ -42,7 +45,8 @@ def _launch_cmd(a: argparse.Namespace) -> list[str]:
                 f"physics:={a.physics}"]
     daq = (f"hubbeam_ros.rig.sim_daq:make_sim_daq,seed={a.seed},initial_angle={a.initial_angle},plant={a.plant},"
            f"process={1 if a.physics == 'process' else 0}")
-    return ["ros2", "launch", "hubbeam_ros", "bench.launch.py", f"namespace:={ns}", f"daq:={daq}", "autostart:=true"]
+    # as on the bench: the graph comes up idle, and the operator asks for pointing (see run_demo)
+    return ["ros2", "launch", "hubbeam_ros", "bench.launch.py", f"namespace:={ns}", f"daq:={daq}", "autostart:=false"]
 
 
 def _processes(root_pid: int) -> list[Any]:
@@ -78,6 +82,25 @@ def _cpu(procs: list[Any]) -> dict[int, float]:
         except Exception:  # noqa: BLE001 - gone
             pass
     return out
+
+
+def _point_after(node: Any, ns: str, delay: float, spin: Any) -> float:
+    """Wait ``delay`` s (spinning), then call ``point`` as the bench's operator does; the wall time of the call."""
+    from hubbeam_msgs.srv import Point
+
+    t_end = time.monotonic() + delay
+    while time.monotonic() < t_end:
+        spin()
+    cli = node.create_client(Point, f"{ns}/point")
+    if not cli.wait_for_service(timeout_sec=10.0):
+        raise RuntimeError(f"no {ns}/point service within 10 s")
+    fut = cli.call_async(Point.Request(target_x=0.0))
+    t_end = time.monotonic() + 10.0
+    while not fut.done() and time.monotonic() < t_end:
+        spin()
+    if not fut.done() or not fut.result().accepted:
+        raise RuntimeError(f"{ns}/point was not accepted: {fut.result().message if fut.done() else 'no answer in 10 s'}")
+    return time.monotonic()
 
 
 def run_demo(a: argparse.Namespace) -> dict[str, Any]:
@@ -145,13 +168,17 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
             if time.monotonic() - t_start > a.startup_timeout:
                 raise RuntimeError(f"no plant/truth within {a.startup_timeout:.0f} s of the launch; see {out / 'launch.log'}")
         first = truth[0][0]
+        if a.graph == "bench":
+            _point_after(node, ns, a.point_delay, lambda: rclpy.spin_once(node, timeout_sec=0.05))
+            print(f"ros-demo: called {ns}/point {a.point_delay:g} s after the DAQ's first sample", file=sys.stderr)
         procs = _processes(launch.pid)
         names = {p.pid: _proc_name(p) for p in procs}
         cpu0, wall0 = _cpu(procs), time.monotonic()
         print(f"ros-demo: first sample after {wall0 - t_start:.1f} s; running {a.duration:g} s of the rig", file=sys.stderr)
-        deadline = wall0 + a.duration * (1.0 if a.layout != "lockstep" else a.lockstep_slowdown) + 30.0
+        deadline = wall0 + a.duration * (1.0 if a.layout != "lockstep" else a.lockstep_slowdown) + 30.0 + a.point_delay
         next_report = wall0 + 10.0
-        while truth[-1][0] - first < a.duration * 1e9 and time.monotonic() < deadline:
+        span = a.duration + (a.point_delay if a.graph == "bench" else 0.0)  # the pointing gets the whole duration
+        while truth[-1][0] - first < span * 1e9 and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
             if launch.poll() is not None:
                 raise RuntimeError(f"the launch exited with {launch.returncode} during the run; see {out / 'launch.log'}")
@@ -233,6 +260,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         "rig_host_loop": {k: v for k, v in host.items() if k.startswith("loop_")},
         "cpu": {},
         "orphans_after_stop": orphans,
+        "point_called_at": (a.point_delay if a.graph == "bench" else 0.0),
         "machine_before_run": machine,
         "phase_changes": [{"t": round((c["stamp_ns"] - first) * 1e-9 + rig.dt, 4), "phase": c["phase"],
                            "detail": c["detail"]} for c in transitions],
@@ -259,6 +287,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="ros-demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--graph", choices=("sim", "bench"), default="sim")
     ap.add_argument("--layout", choices=("rig", "nodes", "lockstep"), default="rig")
+    ap.add_argument("--point-delay", type=float, default=3.0,
+                    help="bench graph: seconds after the DAQ's first sample before calling point (the graph "
+                         "starts idle, as on the bench; the sim graph's plant waits its start_delay the same way)")
     ap.add_argument("--physics", choices=("process", "inline"), default="process",
                     help="rig layout and bench graph: the stand-in in a process of its own (default) or in rig_host")
     ap.add_argument("--duration", type=float, default=40.0)
