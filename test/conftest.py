@@ -1,8 +1,34 @@
 """Fixtures shared by the control tests (module-scoped, as they were in each module)."""
 
+import os
+
 import pytest
 
 from hubbeam_ros.rig import load_rig
+
+
+def _session_design_cache() -> None:
+    """One design cache per test session (``hubbeam_ros.design_cache``), never the user's.
+
+    Designs are computed once per session and found after that (child processes
+    inherit it), and no entry left by another session or another checkout can
+    stand in for a computation here. ``HUBBEAM_TEST_DESIGN_CACHE`` names a
+    directory to keep between sessions instead.
+    """
+    import atexit
+    import shutil
+    import tempfile as _tf
+
+    keep = os.environ.get("HUBBEAM_TEST_DESIGN_CACHE")
+    if keep:
+        os.environ["HUBBEAM_CACHE_DIR"] = keep
+        return
+    d = _tf.mkdtemp(prefix="hubbeam-test-designs-")
+    os.environ["HUBBEAM_CACHE_DIR"] = d
+    atexit.register(shutil.rmtree, d, True)
+
+
+_session_design_cache()
 
 
 @pytest.fixture(scope="module")

@@ -67,7 +67,6 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-import control
 import numpy as np
 import scipy.linalg as sla
 
@@ -188,6 +187,8 @@ class CoarseDesign:
         Bz = np.concatenate([self.Bv, [1.0]])[:, None]
         Qz = sla.block_diag(Qx, np.array([[1.0 / p["lqr_volt_tol"] ** 2]]))
         Rz = np.array([[1.0 / (p["lqr_volt_rate_tol"] * dt) ** 2]])
+        import control  # here, not at import: a design found in the cache never needs it (2-5 s here)
+
         K, _, E = control.dlqr(Az, Bz, Qz, Rz)
         K = np.asarray(K).ravel()
         self.Kx, self.Kv = K[:ns].copy(), float(K[ns])
@@ -315,7 +316,17 @@ def _params(params: Mapping[str, Any] | None) -> dict[str, Any]:
 def design(rig: Rig | Mapping[str, Any] | None = None, params: Mapping[str, Any] | None = None) -> CoarseDesign:
     """Build the coarse design (matrices, unit reference) for a rig and parameter values."""
     r = rig if isinstance(rig, Rig) else load_rig(rig)
-    return CoarseDesign(r, _params(params))
+    return cached_design(r, _params(params))
+
+
+def cached_design(rig: Rig, params: Mapping[str, Any]) -> CoarseDesign:
+    """:class:`CoarseDesign` for (rig, params), from the design cache when it was computed before."""
+    from .. import design_cache
+    from ..rig import beam, model, params as rig_params
+
+    p = dict(params)
+    return design_cache.cached("coarse-design", [rig.to_dict(), p], lambda: CoarseDesign(rig, p),
+                               [__file__, beam.__file__, model.__file__, rig_params.__file__])
 
 
 # ---------------------------------------------------------------------------------
@@ -342,7 +353,7 @@ class CoarseController:
     def __init__(self, rig: Rig | Mapping[str, Any], params: Mapping[str, Any] | None = None) -> None:
         self.rig = rig if isinstance(rig, Rig) else load_rig(rig)
         self.params = _params(params)
-        self.d = CoarseDesign(self.rig, self.params)
+        self.d = cached_design(self.rig, self.params)
         r = self.rig
         self._gm = r.motor_gain
         self._ff_torque = self.params["coulomb_ff_ratio"] * r.coulomb

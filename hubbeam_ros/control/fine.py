@@ -99,7 +99,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-import control
 import numpy as np
 import scipy.linalg as sla
 
@@ -215,12 +214,12 @@ def symmetric_spot_model(lm: LinearModel, dt: float) -> tuple[np.ndarray, np.nda
     Tq[1 + n :, 1:] = np.eye(n)
     T = sla.block_diag(Tq, Tq)
     Ti = np.linalg.pinv(T)
-    d = lm.dss(dt)
-    A = Ti @ np.asarray(d.A) @ T
-    if not np.allclose(np.asarray(d.A) @ T, T @ A, atol=1e-9):  # pragma: no cover - physics guard
+    Ad, Bd = lm.discretize(dt)  # the matrices of lm.dss(dt), without importing python-control
+    A = Ti @ Ad @ T
+    if not np.allclose(Ad @ T, T @ A, atol=1e-9):  # pragma: no cover - physics guard
         raise FineControllerError("symmetric subspace is not invariant: beams A and B differ")
-    B = Ti @ np.asarray(d.B)[:, :1]
-    C = np.asarray(d.C)[3:4] @ T
+    B = Ti @ Bd[:, :1]
+    C = np.asarray(lm.C)[3:4] @ T
     return A, B, C
 
 
@@ -348,7 +347,15 @@ class LqgDesign:
         return out
 
 
-def design_lqg(
+def design_lqg(name: str, A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float, **kw: Any) -> LqgDesign:
+    """:func:`_design_lqg`, from the design cache when these exact inputs were designed before."""
+    from .. import design_cache
+
+    return design_cache.cached("fine-lqg", [name, A, B, C, float(dt), kw],
+                               lambda: _design_lqg(name, A, B, C, dt, **kw), [__file__])
+
+
+def _design_lqg(
     name: str,
     A: np.ndarray,
     B: np.ndarray,
@@ -397,6 +404,8 @@ def design_lqg(
     Q = 0.5 * (Q + Q.T)  # exactly symmetric for the Riccati solver
     R = np.array([[1.0 / volt_tol**2]])
     try:
+        import control  # here, not at import: a design found in the cache never needs it (2-5 s here)
+
         K, _, E = control.dlqr(Aa, Ba, Q, R)
     except (ValueError, np.linalg.LinAlgError) as e:
         raise FineControllerError(f"{name}: the regulator's Riccati equation failed: {e}") from e

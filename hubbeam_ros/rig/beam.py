@@ -21,7 +21,6 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 __all__ = ["CantileverModes", "cantilever_modes"]
 
@@ -150,7 +149,8 @@ def cantilever_modes(L: float, EI: float, mu: float, m: float, x_d: float, n: in
     The search takes 0.7 s here for two modes, and every model of the graph
     (plant, stages, supervisor, TF publisher) asks for the same ones: results
     are kept per process, keyed by the exact arguments, and handed out with
-    read-only arrays (a caller that wants to change one copies it).
+    read-only arrays (a caller that wants to change one copies it), and on
+    disk (:mod:`hubbeam_ros.design_cache`) for the next process.
     """
     if n < 1:
         raise ValueError("n must be >= 1")
@@ -159,13 +159,17 @@ def cantilever_modes(L: float, EI: float, mu: float, m: float, x_d: float, n: in
 
 @functools.lru_cache(maxsize=64)
 def _cantilever_modes(L: float, EI: float, mu: float, m: float, x_d: float, n: int) -> CantileverModes:
-    modes = _compute_modes(L, EI, mu, m, x_d, n)
+    from ..design_cache import cached
+
+    modes = cached("modes", [L, EI, mu, m, x_d, n], lambda: _compute_modes(L, EI, mu, m, x_d, n), [__file__])
     for a in (modes.omega, modes.beta, modes.coeffs):
         a.flags.writeable = False
     return modes
 
 
 def _compute_modes(L: float, EI: float, mu: float, m: float, x_d: float, n: int) -> CantileverModes:
+    from scipy.optimize import brentq  # here: scipy.optimize takes over a second to import, and a cached search needs none
+
     if n < 1:
         raise ValueError("n must be >= 1")
 

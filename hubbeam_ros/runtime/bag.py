@@ -285,6 +285,7 @@ class BagWriter:
         self.compression = compression or ""
         self.custom_data = dict(custom_data or {})
         self._writer: _Rosbag2Writer | None = None
+        self._meta_dirty = False
         # topic -> (connection, message class, serializer)
         self._topics: dict[str, tuple[Connection, type, Callable[[Any], bytes]]] = {}
         self._qos: dict[str, Qos] = {}
@@ -305,6 +306,7 @@ class BagWriter:
         except WriterError as exc:
             raise BagWriteError(f"cannot open bag {self.path}: {exc}") from None
         self._writer = writer
+        self._meta_dirty = False
         self._write_open_metadata()
         # Write straight to the storage when rosbags' Writer keeps the
         # bookkeeping this module knows (rosbags 0.10.9 ... 0.11.x).
@@ -434,7 +436,9 @@ class BagWriter:
         )
         self._topics[topic] = (conn, self.typestore.types[msgtype], cdr_serializer(msgtype, self.typestore))
         self._qos[topic] = profile
-        self._write_open_metadata()
+        # the open metadata is rewritten before the next message, not per topic: a graph declares its
+        # dozen topics at once, and each YAML dump took ~50 ms here (half a second of start-up)
+        self._meta_dirty = True
 
     # -- writing
     def write(self, topic: str, msg: Any, t_ns: int) -> None:
@@ -465,6 +469,9 @@ class BagWriter:
         self._write(conn, bytes(data), t_ns)
 
     def _write(self, conn: Connection, data: bytes, t_ns: int) -> None:
+        if self._meta_dirty:
+            self._write_open_metadata()
+            self._meta_dirty = False
         t = int(t_ns)
         if t < 0:
             raise BagWriteError(f"record time must be >= 0 ns, got {t}")
