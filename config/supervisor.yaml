@@ -27,7 +27,10 @@
     brake_gain: 2.0               # V per rad/s of hub rate (encoder), opposing it
     brake_max_voltage: 3.0        # V
     brake_rest_rate: 0.002        # rad/s: at rest below this
-    brake_rest_time: 0.5          # s at rest, then FAULT (0 V, latched until reset_fault)
+    brake_rest_time: 0.5          # s below brake_rest_rate: the hub is at rest
+    loop_recover_rate: 0.9        # at rest and the loop back above 90 % over loop_window: point again (COARSE)
+    loop_recoveries: 3            # at most 3 such recoveries a run; then a brake ends in FAULT
+    loop_recover_timeout: 5.0     # s at rest without a recovered loop: FAULT (0 V, latched until reset_fault)
     # node wiring (hubbeam_ros/nodes/supervisor.py)
     status_decimation: 10         # pointing/status every 10 samples (100 Hz) and at each phase change
     diagnostics_period: 1.0       # s between /diagnostics messages

@@ -344,3 +344,51 @@ def test_a_psd_reading_in_range_without_a_position_is_a_lost_reading_as_for_the_
     f(m, x=float("nan"), hub=0.002)
     assert sup.phase is Phase.COARSE  # sustained: the spot is lost, back to coarse, not a fault
     assert sup.psd_invalid == 1 + m
+
+
+def _slow_then(sup, rig, *, slow_from, slow_until, steps, theta0=0.0, omega0=0.3):
+    """Step ``sup`` with a crude hub; the loop runs at 333 Hz between the two times, else 1 kHz."""
+    t, theta, omega = 0.0, theta0, omega0
+    log = []
+    for _ in range(steps):
+        dt = 3e-3 if slow_from <= t < slow_until else 1e-3
+        t += dt
+        u = sup.step(t, psd_valid=False, psd_x=None, hub_angle=theta, strain_a=0.0, strain_b=0.0,
+                     coarse_cmd=0.0, fine_cmd=0.0)
+        log.append((t, sup.phase, u))
+        if sup.phase is Phase.BRAKE:
+            omega += dt * 0.2 * (u - 0.8 * omega) / 0.545
+        theta += omega * dt
+        if sup.phase is Phase.FAULT:
+            break
+    return log, omega
+
+
+def test_after_a_brake_the_pointing_resumes_by_itself_once_the_loop_keeps_its_rate_again(rig):
+    sup = Supervisor(rig, {"autostart": True})
+    log, omega = _slow_then(sup, rig, slow_from=1.0, slow_until=2.0, steps=9000)
+    phases = [p for _, p, _ in log]
+    i_brake = phases.index(Phase.BRAKE)
+    i_back = next(i for i in range(i_brake, len(phases)) if phases[i] is Phase.COARSE)
+    t_back = log[i_back][0]
+    assert t_back >= 2.0 + sup.params["loop_window"] - 1e-9  # not before a whole healthy window
+    assert sup.recoveries == 1 and Phase.FAULT not in phases and abs(omega) < 0.002
+    starts = [r for r in sup.take_requests() if r.action == "start" and r.stage == "coarse"]
+    assert starts and starts[-1].t == pytest.approx(t_back)  # a coarse slew from rest, as point() starts one
+    assert "pointing again" in [tr[3] for tr in sup.transitions][-1]
+
+
+def test_recoveries_are_bounded_and_a_loop_that_stays_slow_still_ends_in_fault(rig):
+    sup = Supervisor(rig, {"autostart": True, "loop_recoveries": 0})
+    log, _ = _slow_then(sup, rig, slow_from=1.0, slow_until=2.0, steps=9000)
+    assert log[-1][1] is Phase.FAULT and log[-1][2] == 0.0 and sup.recoveries == 0  # 0: every brake faults
+    sup = Supervisor(rig, {"autostart": True, "loop_recover_timeout": 2.0})
+    log, _ = _slow_then(sup, rig, slow_from=1.0, slow_until=1e9, steps=9000)
+    t_fault = log[-1][0]
+    i_rest = max(i for i, (_, p, _) in enumerate(log) if p is Phase.BRAKE)
+    assert log[-1][1] is Phase.FAULT and "rest" in sup.status()["fault_reason"]
+    braking = [t for t, p, _ in log if p is Phase.BRAKE]
+    assert t_fault - braking[0] >= 2.0  # it waited the timeout at rest before latching
+    assert i_rest == len(log) - 2
+    ok, _ = sup.reset_fault()
+    assert ok and sup.recoveries == 0

@@ -17,8 +17,10 @@ Phases (:class:`Phase`)::
           a sensor silent for sensor_timeout, coarse timeout--> FAULT (0 V)
     COARSE/FINE/HOLD --fewer than loop_min_rate of the samples over loop_window
           (the loop cannot keep its rate)--> BRAKE: the hub brought to rest by
-          encoder rate feedback (collocated, so stable at any loop rate), then
-          FAULT (0 V, latched) once at rest for brake_rest_time
+          encoder rate feedback (collocated, so stable at any loop rate); once at
+          rest for brake_rest_time: COARSE again when the loop keeps
+          loop_recover_rate of its samples (at most loop_recoveries times a
+          run), else FAULT (0 V, latched) after loop_recover_timeout at rest
     FAULT --reset_fault()--> IDLE;  any but FAULT --stop()--> IDLE
 
 Hand-off COARSE -> FINE has hysteresis: it needs ``handoff_samples``
@@ -105,7 +107,12 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("brake_gain", "float", "BRAKE: command per unit of hub rate (encoder), opposing it", 0.0, 100.0, unit="V s/rad"),
     ParamSpec("brake_max_voltage", "float", "BRAKE: largest |command|", 0.0, 10.0, unit="V"),
     ParamSpec("brake_rest_rate", "float", "BRAKE: the hub is at rest below this |rate|", 0.0, 1.0, unit="rad/s"),
-    ParamSpec("brake_rest_time", "float", "BRAKE -> FAULT (0 V, latched) once at rest this long", 0.0, 60.0, unit="s"),
+    ParamSpec("brake_rest_time", "float", "BRAKE: the hub counts as brought to rest after this long below brake_rest_rate", 0.0, 60.0, unit="s"),
+    ParamSpec("loop_recover_rate", "float", "BRAKE -> COARSE (pointing again, no operator) once at rest and the loop keeps "
+              "at least this fraction of its samples over loop_window", 0.0, 1.0),
+    ParamSpec("loop_recoveries", "int", "most such recoveries in a run; the next brake ends in FAULT (0: every brake does)", 0, 1000),
+    ParamSpec("loop_recover_timeout", "float", "BRAKE -> FAULT (0 V, latched) when the loop has not recovered this long "
+              "after the hub came to rest", 0.0, 600.0, unit="s"),
 )
 
 
@@ -192,6 +199,8 @@ class Supervisor:
         self._steps: deque[float] = deque()
         self._enc_hist: deque[tuple[float, float]] = deque()
         self._rest_since: float | None = None
+        #: times the pointing resumed by itself after a brake (see loop_recoveries)
+        self.recoveries = 0
         self.loop_rate = float("nan")
         # counters
         self._cap_n = 0
@@ -307,6 +316,7 @@ class Supervisor:
         t = self._t if self._t is not None else 0.0
         reason = self._fault_reason
         self._fault_reason = ""
+        self.recoveries = 0  # the operator has looked: a new run's allowance
         self._go(t, Phase.IDLE, f"fault reset (was: {reason})")
         self._reset_freshness(t)
         return True, "fault cleared: IDLE"
@@ -470,11 +480,26 @@ class Supervisor:
         if abs(w) < p["brake_rest_rate"]:
             if self._rest_since is None:
                 self._rest_since = t
-            if t - self._rest_since >= p["brake_rest_time"]:
-                why = f"brought to rest after the loop fell to {self.loop_rate:.0f} Hz; reset_fault() to go on"
-                self._fault_reason = why
-                self._go(t, Phase.FAULT, why)
-                return 0.0
+            at_rest = t - self._rest_since
+            if at_rest >= p["brake_rest_time"]:
+                healthy = self.loop_rate >= p["loop_recover_rate"] / self.rig.dt and not self._degraded(t)
+                if healthy and self.recoveries < p["loop_recoveries"]:
+                    # the loop keeps its rate again: point again from rest, as a new point() would
+                    self.recoveries += 1
+                    self._rest_since = None
+                    self._go(t, Phase.COARSE, f"the loop keeps {self.loop_rate:.0f} Hz again: pointing again from rest "
+                                              f"(recovery {self.recoveries} of {p['loop_recoveries']})")
+                    return 0.0
+                if not healthy and at_rest < p["brake_rest_time"] + p["loop_recover_timeout"] and \
+                        self.recoveries < p["loop_recoveries"]:
+                    self._detail = f"at rest, waiting for the loop to recover ({self.loop_rate:.0f} Hz)"
+                else:
+                    why = (f"brought to rest after the loop fell to {self.loop_rate:.0f} Hz"
+                           + (f" ({self.recoveries} recoveries already)" if self.recoveries else "")
+                           + "; reset_fault() to go on")
+                    self._fault_reason = why
+                    self._go(t, Phase.FAULT, why)
+                    return 0.0
         else:
             self._rest_since = None
         lim = p["brake_max_voltage"]

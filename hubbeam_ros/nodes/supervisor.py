@@ -134,7 +134,7 @@ class SupervisorNode(NodeComponent):
         vals = {"phase": s["phase"], "in_spec": s["in_spec"], "target_x": s["target_x"],
                 "last_command_v": f"{s['last_command']:.4f}", "samples_complete": self.sync.complete,
                 "samples_dropped": self.sync.dropped, "messages_late": self.sync.late,
-                "psd_invalid_readings": self.sup.psd_invalid,
+                "psd_invalid_readings": self.sup.psd_invalid, "loop_recoveries": self.sup.recoveries,
                 **{f"held_{k.replace('/', '_')}": n for k, n in self.sync.filled.items()}}
         for k, a in self.ages.items():
             vals.update(a.summary(f"age_{k.replace('/', '_')}"))
