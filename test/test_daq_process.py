@@ -33,16 +33,21 @@ def test_the_process_keeps_its_own_clock_and_the_motor_moves_the_hub():
     assert isinstance(daq, SimDaqProcess)
     try:
         s0 = daq.read(5_000_000_000)
-        assert s0["counter"] == 0
+        P_ns = round(rig.dt * 1e9)
+        # the first read starts the DAQ, its sample instants lie lead_fraction (0.75) of a period before the
+        # reads; the newest sample whose instant has passed when the read returns is sample 0, or 1 when
+        # the child was slow to see the start (its instant passed meanwhile)
+        assert s0["counter"] in (0, 1)
+        assert s0["stamp_ns"] == 5_000_000_000 - round(0.75 * P_ns) + s0["counter"] * P_ns
         assert s0["truth"]["hub_angle"] == pytest.approx(0.1, abs=1e-12)  # reset at rest where asked
-        assert s0["truth"]["hub_rate"] == 0.0
+        assert abs(s0["truth"]["hub_rate"]) < 1e-12
         # the reader sleeps 0.3 s without reading: the rig does not wait for it
         time.sleep(0.3)
         s1 = daq.read()
         P = rig.dt
         assert s1["counter"] == pytest.approx(0.3 / P, rel=0.15)
-        assert s1["stamp_ns"] - s0["stamp_ns"] == s1["counter"] * round(P * 1e9)  # the DAQ's own clock
-        assert daq.missed == s1["counter"] - 1
+        assert s1["stamp_ns"] - s0["stamp_ns"] == (s1["counter"] - s0["counter"]) * P_ns  # the DAQ's own clock
+        assert daq.missed == s1["counter"] - s0["counter"] - 1
         # full positive voltage for 0.4 s: the hub must turn positive, and no faster than the motor's
         # stall torque over the hub's own inertia allows: friction and back EMF only slow it, and the
         # beams add inertia (their elastic swing cannot give the hub more than the rigid share of
