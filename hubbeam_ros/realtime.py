@@ -1,6 +1,6 @@
-"""Real-time scheduling for the loops that keep a sample period (no ROS here).
+"""Real-time scheduling and start-up hygiene for the loops that keep a sample period (no ROS here).
 
-Used by the rig host's loop thread and by the simulated rig's own process.
+Used by the node processes, the rig host's loop thread and the simulated rig's own process.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import os
 import threading
 import time
 
-__all__ = ["set_realtime", "machine_jitter"]
+__all__ = ["set_realtime", "freeze_startup_objects", "machine_jitter"]
 
 
 def set_realtime(priority: int) -> str:
@@ -29,6 +29,21 @@ def set_realtime(priority: int) -> str:
         return (f"normal: SCHED_FIFO priority {priority} refused ({exc.strerror}); give this user the rtprio "
                 "right (README, bench section) or expect missed samples on a loaded PC")
     return f"fifo {priority}"
+
+
+def freeze_startup_objects() -> None:
+    """Move what start-up built into the collector's permanent generation (``gc.freeze``).
+
+    A process with rclpy, numpy, scipy and the graph's designs holds about
+    120 000 objects; one full collection of them took 71-75 ms on this
+    project's 2-core machine (three runs), which, when it comes, stalls a
+    1 kHz node for 70 samples. Frozen, they are never walked again; what the
+    callbacks allocate (messages) dies young and is collected cheaply.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
 
 
 def machine_jitter(seconds: float = 3.0, priority: int = 50) -> dict:

@@ -299,11 +299,9 @@ def _child(path: str) -> int:
         keys = list(probe) + ["hub_rate", "hub_stuck"]
         if len(_F_BASE) + len(keys) > _NF:
             raise RuntimeError(f"the plant has {len(keys)} outputs; the simulated DAQ carries at most {_NF - len(_F_BASE)}")
-        import gc
+        from ..realtime import freeze_startup_objects, set_realtime
 
-        gc.collect()
-        gc.freeze()  # a full collection of the start-up objects would stall the plant tens of ms
-        from ..realtime import set_realtime
+        freeze_startup_objects()  # a full collection of the start-up objects would stall the plant tens of ms
 
         sh.put_text(json.dumps({"period_ns": P, "truth_keys": keys, "truth_bool": ["hub_stuck"],
                                 "scheduling": set_realtime(int(spec["options"].get("realtime_priority", 50)))}))

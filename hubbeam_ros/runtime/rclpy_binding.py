@@ -254,6 +254,8 @@ def run_component(
         node.get_logger().info(
             f"running {type(binding.component).__name__} as {node.get_fully_qualified_name()}"
         )
+        from ..realtime import freeze_startup_objects
+
         freeze_startup_objects()
         executor.spin()
         return 0
@@ -315,21 +317,6 @@ class _StopSignals:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler if self.signalled is None else signal.SIG_IGN)
         self._previous = {}
-
-
-def freeze_startup_objects() -> None:
-    """Move what start-up built into the collector's permanent generation (``gc.freeze``).
-
-    A process with rclpy, numpy, scipy and the graph's designs holds about
-    120 000 objects; one full collection of them took 71-75 ms on this
-    project's 2-core machine (three runs), which, when it comes, stalls a
-    1 kHz node for 70 samples. Frozen, they are never walked again; what the
-    callbacks allocate (messages) dies young and is collected cheaply.
-    """
-    import gc
-
-    gc.collect()
-    gc.freeze()
 
 
 def _quietly(step: Callable[[], Any] | None) -> None:

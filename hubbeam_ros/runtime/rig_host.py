@@ -55,7 +55,7 @@ import numpy as np
 from ..errors import HubbeamError
 from ..nodes.graph import GRAPH, component_class
 from ..parameters import ParamSpec, ParameterError, check_params, node_defaults
-from ..realtime import set_realtime
+from ..realtime import freeze_startup_objects, set_realtime
 from .embedded import EmbeddedRuntime
 
 __all__ = ["main", "run_rig_host", "HOST_PARAMS", "FULL_RATE_TOPICS", "SIM_NODES", "BENCH_NODES"]
@@ -65,8 +65,9 @@ SIM_NODES = ("plant_sim", "encoder_driver", "strain_driver", "psd_driver", "coar
              "fine_controller", "supervisor", "amplifier_driver", "rig_tf_publisher")
 BENCH_NODES = ("daq",) + SIM_NODES[1:]
 
-#: Topics published over DDS at every sample: the contract's four and the truth used to score a run.
-FULL_RATE_TOPICS = ("encoder", "strain", "psd", "motor/cmd", "plant/truth")
+#: The contract's four topics: over DDS at every sample (while someone subscribes); plant/truth, for
+#: scoring a simulated run, every truth_decimation samples.
+FULL_RATE_TOPICS = ("encoder", "strain", "psd", "motor/cmd")
 #: Topics at the graph's rate that only the graph needs; over DDS at a divided rate.
 INTERNAL_TOPICS = ("daq/sample", "coarse/cmd", "fine/cmd", "amplifier/applied")
 
@@ -341,14 +342,12 @@ def _quiet_interpreter() -> None:
     """Keep the interpreter's own pauses off the 1 kHz loop.
 
     * Everything built at start-up goes to the collector's permanent
-      generation (:func:`~hubbeam_ros.runtime.rclpy_binding.freeze_startup_objects`:
+      generation (:func:`~hubbeam_ros.realtime.freeze_startup_objects`:
       a full collection of it took 71-75 ms here, seventy samples).
     * The GIL changes hands every 0.5 ms instead of 5 ms, so a callback on the
       executor's thread (a service, a parameter, an inbound topic) delays a
       loop step by at most that much.
     """
-    from .rclpy_binding import freeze_startup_objects
-
     freeze_startup_objects()
     sys.setswitchinterval(0.0005)
 
