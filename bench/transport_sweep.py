@@ -10,8 +10,20 @@ seconds through a transport model seeded with the run's seed:
   behind earlier messages; best-effort sensor topics discard a message a newer
   one overtook, counted as ``stale``; ``--order`` to change);
 * every node: each timer firing late by uniform 0..0.2 ms (no drift);
-* the driver nodes (``*_driver``): a clock offset drawn per run uniformly in
-  +/-``--offset`` ms (default 3 ms) per node.
+* the sensor drivers (``encoder_driver``, ``strain_driver``, ``psd_driver``): a
+  clock offset drawn per run uniformly in +/-``--offset`` ms (default 3 ms)
+  per node;
+* ``amplifier/applied`` is the DAC's wire, not a DDS hop (on the bench the
+  amplifier driver writes the DAC through its sink, a function call): it is
+  delivered as it is written; the amplifier driver's clock is the
+  acquisition's (the DAC and the ADC are one card);
+* the loop's timing designed in (``--latency``, default 6 ms: four hops of
+  at most 1.5 ms, truth -> drivers -> stages -> supervisor -> amplifier):
+  the amplifier driver writes the command of sample t_k at t_k + latency
+  (``playout_latency``), and the coarse stage is designed for that latency
+  (``loop_latency``); ``--latency 0`` runs the graph as it is configured
+  for one process (each command written as it arrives, no latency in the
+  designs).
 
 Prints per run captured_at, in_spec_at, hold RMS/max (last 5 s, true spot),
 final phase, and what the transport did (deliveries lost, stale, delay
@@ -31,6 +43,7 @@ import time
 
 import numpy as np
 
+from hubbeam_ros.launch_support import loop_timing_overrides
 from hubbeam_ros.nodes.graph import graph_nodes
 from hubbeam_ros.runtime.sim import run_sim
 from hubbeam_ros.runtime.transport import Latency, NodeRule, TopicRule, TransportModel
@@ -46,28 +59,30 @@ def bench_model(seed: int, offset_ms: float = 3.0, order: str | None = None, dro
                 lat_ms: tuple[float, float] = (0.3, 1.5), jitter_ms: float = 0.2) -> TransportModel:
     """The bench conditions of issue 7 for run ``seed``."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7A5]))
-    drivers = [n.name for n in graph_nodes(simulated=True) if n.name.endswith("_driver")]
+    drivers = [n.name for n in graph_nodes(simulated=True) if n.name.endswith("_driver") and n.name != "amplifier_driver"]
     jit = Latency("uniform", 0, int(round(jitter_ms * MS)))
     nodes = tuple(NodeRule(d, int(round(rng.uniform(-offset_ms, offset_ms) * MS)), jit) for d in drivers)
     nodes += (NodeRule("*", 0, jit),)
-    topics = (TopicRule("*", Latency("uniform", int(round(lat_ms[0] * MS)), int(round(lat_ms[1] * MS))), drop, order),)
+    topics = (TopicRule("/hubbeam/amplifier/applied"),  # the DAC's wire: ideal
+              TopicRule("*", Latency("uniform", int(round(lat_ms[0] * MS)), int(round(lat_ms[1] * MS))), drop, order))
     return TransportModel(topics, nodes, seed)
 
 
-def one_run(seed: int, duration: float, offset_ms: float, order: str | None) -> dict:
+def one_run(seed: int, duration: float, offset_ms: float, order: str | None, latency_s: float = 0.006) -> dict:
     try:
-        return _one_run(seed, duration, offset_ms, order)
+        return _one_run(seed, duration, offset_ms, order, latency_s)
     except Exception as e:  # a run that raises is reported as such; the others go on
         import traceback
 
         return {"error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
 
 
-def _one_run(seed: int, duration: float, offset_ms: float, order: str | None) -> dict:
+def _one_run(seed: int, duration: float, offset_ms: float, order: str | None, latency_s: float) -> dict:
     model = bench_model(seed, offset_ms, order)
     th0 = initial_angle(seed)
     w0 = time.perf_counter()
-    res = run_sim(seed=seed, duration=duration, initial_angle=th0, out=None, transport=model)
+    res = run_sim(seed=seed, duration=duration, initial_angle=th0, out=None, transport=model,
+                  node_overrides=loop_timing_overrides(latency_s))
     s = dict(res.summary)
     s["wall_s"] = time.perf_counter() - w0
     s["offsets_ms"] = {r.match: r.clock_offset / MS for r in model.nodes if r.match != "*"}
@@ -90,16 +105,19 @@ def main(argv=None) -> int:
     ap.add_argument("--offset", type=float, default=3.0, help="driver clock offsets drawn in +/- this many ms")
     ap.add_argument("--order", choices=("keep", "stale", "any"), default=None,
                     help="order policy on every topic (default: keep for reliable, stale for best effort)")
+    ap.add_argument("--latency", type=float, default=0.006,
+                    help="loop latency designed in, s (amplifier playout and coarse design); 0: none")
     a = ap.parse_args(argv)
     print(f"transport: every topic latency uniform(0.3,1.5) ms, 1 % drops, order {a.order or 'DDS default'}; "
           f"every timer late by uniform(0,0.2) ms; driver clock offsets in +/-{a.offset:g} ms; "
-          f"{a.runs} runs x {a.duration:g} s on {a.jobs} processes", flush=True)
+          f"{a.runs} runs x {a.duration:g} s on {a.jobs} processes; "
+          f"loop latency designed in: {a.latency * 1e3:g} ms", flush=True)
     rows: dict[int, dict] = {}
     w0 = time.perf_counter()
     print(f"\nseed  start(rad)  captured(s)  in_spec(s)  hold_rms(um)  hold_max(um)  final    lost  stale  "
           f"delay p50/p99(us)  wall(s)", flush=True)
     with cf.ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        futs = {ex.submit(one_run, seed, a.duration, a.offset, a.order): seed for seed in range(a.runs)}
+        futs = {ex.submit(one_run, seed, a.duration, a.offset, a.order, a.latency): seed for seed in range(a.runs)}
         for f in cf.as_completed(futs):
             seed = futs[f]
             s = f.result()

@@ -30,3 +30,5 @@
     # status 'settled'
     settle_angle_tol: 2.0e-4      # rad
     settle_strain_tol: 5.0e-6     # strain
+    # timing
+    loop_latency: 0.0             # s, sample to motor (whole samples); 0: the command acts over its own sample's period

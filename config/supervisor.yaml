@@ -34,3 +34,4 @@
     # node wiring (hubbeam_ros/nodes/supervisor.py)
     status_decimation: 10         # pointing/status every 10 samples (100 Hz) and at each phase change
     diagnostics_period: 1.0       # s between /diagnostics messages
+    request_resend: 0.02          # s: a start request the stage has not acted on by then is sent again

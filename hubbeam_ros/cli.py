@@ -55,10 +55,13 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from .rig import load_rig
     from .runtime.sim import print_progress, run_sim
 
+    from .launch_support import loop_timing_overrides, merge_overrides
+
     out = Path(args.out)
+    overrides = merge_overrides(loop_timing_overrides(args.loop_latency), _parse_sets(args.set))
     res = run_sim(
         seed=args.seed, duration=args.duration, initial_angle=args.initial_angle, plant=args.plant,
-        out=out, storage=args.storage, compression=args.compression, overwrite=args.overwrite, node_overrides=_parse_sets(args.set),
+        out=out, storage=args.storage, compression=args.compression, overwrite=args.overwrite, node_overrides=overrides,
         progress=None if args.quiet else print_progress, profile=args.profile,
         transport=args.transport,
     )
@@ -221,6 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run through a seeded transport model (latency, drops, clock offsets, timer jitter): a YAML "
                         "file or a spec like 'seed=1; topic * latency=uniform(0.3ms,1.5ms) drop=0.01; node * jitter=0.2ms' "
                         "(hubbeam_ros/runtime/transport.py); its counts go in the JSON under 'transport'")
+    s.add_argument("--loop-latency", type=float, default=0.0, metavar="S",
+                   help="the loop's latency designed in, s (with --transport: the amplifier writes sample t_k's command "
+                        "at t_k + S and the coarse stage is designed for S; default 0: none)")
     s.set_defaults(func=_cmd_sim)
 
     r = sub.add_parser("replay", help="feed a bag's recorded inputs through a node with other parameters (offline tuning)")

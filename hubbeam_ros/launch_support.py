@@ -8,7 +8,7 @@ from .nodes.graph import graph_nodes as _graph
 from .parameters import param_file
 
 __all__ = ["LaunchNode", "graph_nodes", "record_command", "robot_description", "overrides_file", "LAYOUTS",
-           "sim_overrides", "bench_overrides", "truthy"]
+           "sim_overrides", "bench_overrides", "loop_timing_overrides", "merge_overrides", "truthy"]
 
 #: Process layouts of the launch files:
 #: ``rig``: the 1 kHz path in one rclpy process (``rig_host``), the default;
@@ -50,6 +50,32 @@ def sim_overrides(seed: int, initial_angle: float, plant: str, lockstep: bool = 
         "psd_driver": {"seed": int(seed)},
     }
     return o
+
+
+def loop_timing_overrides(loop_latency: float) -> dict:
+    """The loop's latency designed in, from one number: the amplifier's playout and the coarse stage's design.
+
+    For a graph whose 1 kHz path crosses processes over DDS: the amplifier
+    writes the command of sample t_k at t_k + ``loop_latency`` (its watchdog
+    then ticks every sample) and the coarse stage is designed for it. 0: each
+    command written as it arrives, designs without latency (the ``rig`` layout,
+    one process, and ``hubbeam sim`` without a transport model).
+    """
+    if not (0.0 <= loop_latency <= 0.05):
+        raise ValueError(f"loop_latency {loop_latency!r} s must lie in [0, 0.05]")
+    if loop_latency == 0:
+        return {}
+    return {"amplifier_driver": {"playout_latency": float(loop_latency), "watchdog_period": 0.001},
+            "coarse_controller": {"loop_latency": float(loop_latency)}}
+
+
+def merge_overrides(*parts: dict) -> dict:
+    """Per-node override dicts merged, later ones winning per parameter."""
+    out: dict = {}
+    for part in parts:
+        for node, vals in part.items():
+            out.setdefault(node, {}).update(vals)
+    return out
 
 
 def bench_overrides(daq: str, autostart: bool) -> dict:

@@ -1,7 +1,7 @@
 """The simulated graph under rclpy: plant stand-in, drivers, controllers, supervisor, amplifier, URDF + TF.
 
     ros2 launch hubbeam_ros sim.launch.py [namespace:=hubbeam] [seed:=0] [initial_angle:=0.3]
-        [plant:=MODULE:FACTORY] [layout:=rig|nodes|lockstep] [record:=false] [bag:=]
+        [plant:=MODULE:FACTORY] [layout:=rig|nodes|lockstep] [loop_latency:=0.0] [record:=false] [bag:=]
 
 Process layouts (hubbeam_ros.launch_support.LAYOUTS):
 
@@ -19,6 +19,11 @@ Process layouts (hubbeam_ros.launch_support.LAYOUTS):
   ``use_sim_time``: as fast as the graph allows, meant to repeat ``hubbeam sim``
   (not yet bit for bit: see the README).
 
+``loop_latency`` (s, default 0): the loop's latency designed in, for a
+layout whose 1 kHz path crosses processes (``nodes``): the amplifier writes
+the command of sample t_k at t_k + loop_latency and the coarse stage is
+designed for it (:func:`hubbeam_ros.launch_support.loop_timing_overrides`).
+
 Every node reads its parameter file from share/hubbeam_ros/config/; the run's
 settings (seed, initial angle, plant, layout) go to their nodes only, through
 one generated parameter file.
@@ -29,8 +34,8 @@ from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from hubbeam_ros.launch_support import (LAYOUTS, graph_nodes, overrides_file, record_command, robot_description,
-                                        sim_overrides, truthy)
+from hubbeam_ros.launch_support import (LAYOUTS, graph_nodes, loop_timing_overrides, merge_overrides, overrides_file,
+                                        record_command, robot_description, sim_overrides, truthy)
 from hubbeam_ros.parameters import param_file
 
 
@@ -43,9 +48,10 @@ def _nodes(context):
     lockstep = layout == "lockstep"
     # the rig layout runs the plant in a process of its own (as the rig runs beside the lab PC), so that the
     # physics does not cost the controllers' process; the others compute it in plant_sim's callbacks
-    ovr = overrides_file(sim_overrides(int(arg("seed")), float(arg("initial_angle")), arg("plant"),
-                                       lockstep=lockstep, start_delay=float(arg("start_delay")),
-                                       physics=arg("physics") if layout == "rig" else "inline"))
+    ovr = overrides_file(merge_overrides(
+        sim_overrides(int(arg("seed")), float(arg("initial_angle")), arg("plant"), lockstep=lockstep,
+                      start_delay=float(arg("start_delay")), physics=arg("physics") if layout == "rig" else "inline"),
+        loop_timing_overrides(float(arg("loop_latency")))))
     nodes = graph_nodes(simulated=True)
     actions = []
     if layout == "rig":
@@ -76,6 +82,8 @@ def generate_launch_description():
                               description="s the plant waits before its first sample (separate processes connect)"),
         DeclareLaunchArgument("physics", default_value="process",
                               description="rig layout: the plant in a process of its own (process) or in rig_host (inline)"),
+        DeclareLaunchArgument("loop_latency", default_value="0.0",
+                              description="s: the amplifier writes sample t_k's command at t_k + this, the coarse stage is designed for it"),
         DeclareLaunchArgument("record", default_value="false"),
         DeclareLaunchArgument("bag", default_value="", description="bag directory (default: a new timestamped one)"),
         OpaqueFunction(function=_nodes),

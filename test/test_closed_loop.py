@@ -166,3 +166,33 @@ def test_point_during_the_slew_retargets_it(rig, coarse):
     # the hub goes to target/D: the spot within ~2 encoder counts (1.5 mm) of the new target
     assert np.all(np.abs(res.true_spot[late] - target) < 1.5e-3)
     assert res.phase[-1] == "fine" and res.stats["handover_at"] < 4.0
+
+
+# -- the loop's latency designed in (issue 7) -------------------------------------------
+def _delayed_run(rig, delay_samples, loop_latency, seed=1, angle=-0.25, duration=10.0):
+    r = run_closed_loop(make_standin(rig.to_dict(), seed), rig, seed=seed, duration=duration, initial_angle=angle,
+                        input_delay=delay_samples, coarse_params={"loop_latency": loop_latency}, record=False)
+    return r
+
+
+def test_a_6_ms_loop_latency_breaks_the_coarse_stage_designed_without_it_and_not_the_one_designed_for_it(rig):
+    """Over DDS hops the command of sample k acts ~6 ms later and motor/cmd comes back as late.
+
+    Designed for no latency, the coarse stage's command chain is built on that late echo: the slew ends
+    in a hunting hub that never gets quiet enough to hand over (the graph's runs through the transport
+    model faulted so: 3 of 4 seeds at 1.5 ms per hop). Designed for the latency (a predictor over the
+    commands not yet acting), it hands over as without latency (3.2 s) and the fine stage reaches 50 um.
+    """
+    bad = _delayed_run(rig, 6, 0.0)
+    assert bad.stats["handover_at"] is None and bad.summary["in_spec_at"] is None
+    good = _delayed_run(rig, 6, 0.006)
+    assert good.stats["handover_at"] == pytest.approx(3.2, abs=0.1)
+    assert good.summary["in_spec_at"] is not None and good.summary["in_spec_at"] < 9.0
+
+
+@pytest.mark.parametrize("delay_samples", [4, 8])
+def test_the_6_ms_design_holds_with_the_latency_off_by_2_ms_either_way(rig, delay_samples):
+    """Tested with more and with less than designed for: a playout keeps it constant, but its setting may be off."""
+    r = _delayed_run(rig, delay_samples, 0.006)
+    assert r.stats["handover_at"] == pytest.approx(3.2, abs=0.1)
+    assert r.summary["in_spec_at"] is not None and r.summary["in_spec_at"] < 9.0

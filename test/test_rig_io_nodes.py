@@ -123,3 +123,69 @@ def test_sim_daq_moves_on_without_the_software_and_counts_the_missed_samples():
         ref.advance(4.0, 1e-3)
     assert s["truth"]["hub_rate"] == pytest.approx(ref.hub_rate, rel=1e-12)
     assert daq.read(0)["counter"] == 5  # a second read within the period: the same sample
+
+
+def test_amplifier_playout_writes_each_command_at_its_sample_plus_the_latency_whatever_the_arrival_jitter():
+    """Issue 7, time designed in: over DDS hops each command arrives 0.5-4.5 ms after its sample, in
+    order; with ``playout_latency`` 5 ms every command is written at the first watchdog tick at or after
+    stamp + 5 ms, so each acts for exactly one period (a 2 ms pulse stays 2 ms), ticks late by up to
+    0.2 ms (timer jitter) included. Reference: the stamps themselves."""
+    amp = AmplifierDriver({"playout_latency": 0.005, "watchdog_period": 0.001})
+    rng = np.random.default_rng(3)
+    arrivals = []
+    t_arr = 0
+    for k in range(1, 201):
+        t_arr = max(t_arr + 1, k * MS + int(rng.uniform(0.5, 4.5) * MS))  # reliable: in order
+        arrivals.append((t_arr, k * MS, 0.01 * k))
+    ticks = [k * MS + int(rng.uniform(0.0, 0.2) * MS) for k in range(0, 212)]
+    events = sorted([(t, 0, s, v) for t, s, v in arrivals] + [(t, 1, 0, 0.0) for t in ticks])
+    written = []
+    for t, kind, stamp, v in events:
+        out = amp.on_message("motor/cmd", M.motor_command(stamp, v), t) if kind == 0 else amp.on_timer(t)
+        written += [(t, M.motor_command_values(m)) for topic, m in out if topic == "amplifier/applied"]
+    assert amp.late == 0 and amp.superseded == 0
+    assert [c.voltage for _, c in written] == [0.01 * k for k in range(1, 201)]  # every command, once, in order
+    delays = np.array([t - c.stamp_ns for t, c in written]) / MS
+    assert delays.min() >= 5.0 and delays.max() <= 5.2  # the latency, plus at most one tick's jitter
+    # a command that comes after its instant is written at once and counted
+    out = amp.on_message("motor/cmd", M.motor_command(300 * MS, 7.0), 306 * MS)
+    assert [M.motor_command_values(m).voltage for t, m in out if t == "amplifier/applied"] == [7.0] and amp.late == 1
+
+
+def test_amplifier_playout_needs_a_watchdog_tick_every_sample():
+    from hubbeam_ros.parameters import ParameterError
+
+    with pytest.raises(ParameterError, match="watchdog_period"):
+        AmplifierDriver({"playout_latency": 0.005, "watchdog_period": 0.005})
+
+
+def test_supervisor_sends_a_start_request_again_when_the_stage_never_acted_on_it():
+    """A start request lost on its way (a transport-model seed lost the very first coarse start, and the
+    graph sat in 'coarse' with the hub at rest until the 20 s hand-off fault): the stage's own commands
+    still say 'idle' after request_resend, so the same request goes again; once the stage says 'slew',
+    no more."""
+    from hubbeam_ros.nodes.supervisor import SupervisorNode
+
+    sup = SupervisorNode({"autostart": True, "request_resend": 0.02})
+    requests = []
+
+    def sample(k, coarse_mode):
+        st = k * MS
+        out = []
+        for topic, m in (("encoder", M.joint_state(st, 0.3)), ("strain", M.strain_gauges(st, 0.0, 0.0)),
+                         ("psd", M.psd_spot(st, math.nan, math.nan, False)),
+                         ("coarse/cmd", M.stage_command(st, 0.0, "coarse", coarse_mode)),
+                         ("fine/cmd", M.stage_command(st, 0.0, "fine", "idle"))):
+            out += sup.on_message(topic, m, st + 100_000)
+        requests.extend((k, M.stage_request_values(m)) for t, m in out if t == "pointing/stage_request")
+
+    for k in range(1, 60):
+        sample(k, "idle")  # the request never arrived: the coarse stage stays idle
+    starts = [(k, r.stage, r.action) for k, r in requests]
+    assert starts[0][1:] == ("coarse", "start")
+    assert len(starts) == 3 and all(s[1:] == ("coarse", "start") for s in starts)  # first, +20 ms, +40 ms
+    assert starts[1][0] - starts[0][0] == 20 and sup.requests_resent == 2
+    assert len({r.stamp_ns for _, r in requests}) == 1  # the same request: the slew's time base is kept
+    for k in range(60, 120):
+        sample(k, "slew")  # acted on
+    assert len(requests) == 3

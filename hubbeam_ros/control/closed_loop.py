@@ -205,6 +205,7 @@ def run_closed_loop(
     record: bool = True,
     coarse: CoarseController | None = None,
     commands: Sequence[tuple[float, str, Any]] = (),
+    input_delay: int = 0,
 ) -> RunResult:
     """Run the pointing loop on ``plant`` for ``duration`` seconds from rest at ``initial_angle``.
 
@@ -235,6 +236,12 @@ def run_closed_loop(
     commands : sequence of (t, name, arg)
         Operator commands to the supervisor at given times: ``('point', x)``,
         ``('stop', None)``, ``('reset_fault', None)``.
+    input_delay : int
+        Samples between a command and the period it acts over: the command
+        of sample k acts over ``[t_(k+d), t_(k+d+1))`` (the loop's latency,
+        e.g. DDS hops and an amplifier playout). The stages are told what
+        was applied per sample (the coarse stage by its sample time), as the
+        graph's ``motor/cmd`` tells them.
 
     Returns
     -------
@@ -276,6 +283,11 @@ def run_closed_loop(
     u_prev = 0.0
     handover: list[tuple[float, float, float]] = []  # (t, true spot, applied command)
     nan = float("nan")
+    if input_delay < 0:
+        raise ValueError(f"input_delay must be >= 0 samples, got {input_delay}")
+    from collections import deque
+
+    pipe: deque = deque([(None, 0.0)] * input_delay)  # (sample time, command) sent, not yet acting
 
     for k in range(n):
         t = float(t_arr[k])
@@ -304,9 +316,18 @@ def run_closed_loop(
             _dispatch(rq, coarse, fine, t)
             if rq.stage == "fine" and rq.action == "start":
                 handover.append((t, s_true, rq.u_applied))
-        coarse.track(u)
+        if input_delay:
+            # the applied command comes back to the stages as it starts to act (motor/cmd over the
+            # same hops): the coarse stage is told its sample, the fine stage takes it as the newest
+            pipe.append((t, u))
+            t_act, u_act = pipe.popleft()
+            if t_act is not None:
+                coarse.track(u_act, t_act)
+        else:
+            coarse.track(u)
+            u_act = u
         if hasattr(fine, "track"):
-            fine.track(u)
+            fine.track(u_act)  # what acts over the present period
         true_spot[k] = s_true
         phases.append(sup.phase.value)
         au = abs(u)
@@ -332,7 +353,7 @@ def run_closed_loop(
             cols["coarse_cmd"][k] = cc
             cols["fine_cmd"][k] = fc
             modes.append(str(getattr(fine, "mode", "")))
-        plant.advance(u, dt)
+        plant.advance(u_act, dt)
 
     summary = summarize(t_arr, true_spot, phases, r)
     stats: dict[str, Any] = {

@@ -100,6 +100,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("coulomb_ff_velocity", "float", "Velocity scale of the feed-forward's tanh", 1e-5, 1.0, unit="rad/s"),
     ParamSpec("settle_angle_tol", "float", "status 'settled': estimated hub error below this after the slew", 0.0, 1.0, unit="rad"),
     ParamSpec("settle_strain_tol", "float", "status 'settled': |mean strain| (filtered peak) below this after the slew", 0.0, 1e-3),
+    ParamSpec("loop_latency", "float", "Time from a sample to the instant its command reaches the motor, designed for "
+              "(whole samples; 0: the command acts over the sample's own period)", 0.0, 0.05, unit="s"),
 )
 
 
@@ -388,6 +390,15 @@ class CoarseController:
         self._kx_unit = (d.x_unit @ d.Kx).tolist()
         self._w_unit = d.x_unit[:, 1 + d.n].tolist()
         self._kx0 = float(d.Kx[0])
+        # loop latency: the command of sample k acts over [t_{k+L}, t_{k+L+1}) (L whole samples)
+        self._L = int(round(self.params["loop_latency"] / d.dt))
+        if self._L:
+            from collections import deque
+
+            self._hist: Any = deque(maxlen=2 * self._L + 3)  # (index, command, model friction) of the last samples
+            self._k_last = 0
+            self._tracked: dict[int, float] = {}  # sample index -> command really applied (motor/cmd)
+            self._AaP = [np.linalg.matrix_power(d.Aa, j) for j in range(self._L + 1)]
 
     # -- commands -------------------------------------------------------------
     def start(self, t: float, hub_angle: float, target_angle: float = 0.0) -> None:
@@ -429,6 +440,9 @@ class CoarseController:
         self._u_cmd = 0.0
         self._v_prev = 0.0
         self._veq_prev = 0.0
+        if self._L:
+            self._hist.clear()
+            self._tracked.clear()
 
     # -- the sample ------------------------------------------------------------
     def step(self, t: float, hub_angle: float, strain_a: float, strain_b: float) -> float:
@@ -443,6 +457,8 @@ class CoarseController:
         if not (math.isfinite(y0) and math.isfinite(y1)):
             self._u_applied = None
             return float("nan") if self._active else 0.0
+        if self._L:
+            return self._step_latency(t, y0, y1)
         if not self._primed:
             self._init_estimate(float(hub_angle))
         else:
@@ -490,15 +506,108 @@ class CoarseController:
         self._u_cmd = u
         return u
 
-    def track(self, u_applied: float) -> None:
-        """The command actually applied over the present sample (V), for the estimator.
+    def _step_latency(self, t: float, y0: float, y1: float) -> float:
+        """:meth:`step` for a loop latency of ``L`` samples: the command of sample k acts L samples later.
 
-        Call after :meth:`step`, every sample, whichever stage drives; a
-        non-finite value is ignored (the controller's own command is assumed).
+        The estimator's time update uses the command that really acted over the
+        last period (the one of sample k-1-L: as tracked from ``motor/cmd`` by its
+        stamp, else this controller's own); the regulator acts on the state
+        predicted L samples ahead through the commands already sent and not yet
+        acting, against the reference L samples ahead: the LQR of the model with
+        its input delay (a predictor), so that the delay costs no phase.
+        """
+        d, L = self.d, self._L
+        k_now = int(round(t / d.dt))
+        if not self._primed or not (0 < k_now - self._k_last <= 2 * L + 2):
+            if not self._primed:
+                self._init_estimate(y0)
+            self._hist.clear()
+        else:
+            # one time update per period since the last step (a sample that never came is not lost
+            # time): over [t_i, t_i+1) acts the command of sample i - L
+            for i in range(self._k_last, k_now):
+                v, tau = self._acting(i - L)
+                self._xa = d.Aa @ self._xa + self._Bva * v - self._Bta * tau
+        self._k_last = k_now
+        xa = self._xa
+        c0, c1 = (d.Ca @ xa).tolist()
+        e0, e1 = y0 - c0, y1 - c1
+        e0 = e0 - max(-self._enc_band, min(self._enc_band, e0))
+        self._xa = xa + self._Mk0 * e0 + self._Mk1 * e1
+        self._t = float(t)
+        self._strain_env = max(abs(y1), self._strain_env * self._env_decay)
+        for old in [i for i in self._tracked if i < k_now - 2 * L - 2]:
+            del self._tracked[old]
+        if not self._active:
+            self._veq_prev = 0.0
+            self._u_cmd = 0.0
+            self._hist.append((k_now, 0.0, 0.0))
+            return 0.0
+        # the state L samples ahead: the commands of samples k-L .. k-1 act over [t_k, t_k+L)
+        xp = self._AaP[L] @ self._xa
+        for j in range(L):
+            v, tau = self._acting(k_now - L + j)
+            xp = xp + self._AaP[L - 1 - j] @ (self._Bva * v - self._Bta * tau)
+        k = int(round((t - self._t0) / d.dt))
+        self._k = min(max(k, 0), d.N)
+        kr = min(max(k + L, 0), d.N)  # the reference where this command will act
+        delta = self._delta
+        ur = delta * float(d.u_unit[kr]) if kr < d.N else 0.0
+        w_ref = delta * self._w_unit[kr]
+        tau_c = self._ff_torque * math.tanh(w_ref / self._ff_vel)
+        v_eq = ur + tau_c / self._gm
+        kx_x, dist = float(self._Kxa @ xp), float(xp[d.ns])
+        kx_r = delta * self._kx_unit[kr] + self._theta0 * self._kx0
+        v_last = self._command_of(k_now - 1)  # the command sent just before: the regulator's command state
+        e_v = v_last - self._veq_prev + dist / self._gm
+        u = v_last + (v_eq - self._veq_prev) - (kx_x - kx_r) - d.Kv * e_v
+        self._veq_prev = v_eq
+        lim = self.rig.v_max
+        self._saturated = abs(u) > lim
+        u = max(-lim, min(lim, u))
+        self._u_cmd = u
+        self._v_prev = v_last
+        self._hist.append((k_now, u, tau_c))
+        return u
+
+    def _own(self, i: int) -> tuple[float, float] | None:
+        for j, v, tau in reversed(self._hist):
+            if j == i:
+                return v, tau
+            if j < i:
+                break
+        return None
+
+    def _command_of(self, i: int) -> float:
+        """The command sent for sample ``i``: as applied (tracked), else this controller's own."""
+        if i in self._tracked:
+            return self._tracked[i]
+        own = self._own(i)
+        return own[0] if own is not None else self._u_cmd
+
+    def _acting(self, i: int) -> tuple[float, float]:
+        """(command, model friction torque) of sample ``i``, which acts L samples after it."""
+        own = self._own(i)
+        tau = own[1] if own is not None else 0.0
+        if i in self._tracked:
+            return self._tracked[i], tau
+        return (own[0] if own is not None else 0.0), tau
+
+    def track(self, u_applied: float, t: float | None = None) -> None:
+        """The command actually applied (V), for the estimator: of the present sample, or of the sample at ``t``.
+
+        Call every sample, whichever stage drives; a non-finite value is
+        ignored (the controller's own command is assumed). With a loop latency
+        the applied command reaches this controller late: pass the sample time
+        ``t`` of the command (its stamp) so that it is used for its own sample.
         """
         u = float(u_applied)
         if math.isfinite(u):
-            self._u_applied = max(-self.rig.v_max, min(self.rig.v_max, u))
+            u = max(-self.rig.v_max, min(self.rig.v_max, u))
+            if self._L and t is not None:
+                self._tracked[int(round(t / self.d.dt))] = u
+            else:
+                self._u_applied = u
 
     # -- introspection -----------------------------------------------------------
     @property

@@ -875,8 +875,12 @@ class FineController:
         self._slip_corr = 1.0
         self._reset_state()
 
-    def track(self, u_applied: float) -> None:
-        """Report the command really applied over the present sample (after supervisor and DAC)."""
+    def track(self, u_applied: float, t: float | None = None) -> None:
+        """Report the command really applied over the present sample (after supervisor and DAC).
+
+        ``t``, the command's sample time, is accepted for the stages' common
+        interface; the fine stage takes the newest report whatever its sample.
+        """
         if math.isfinite(float(u_applied)):
             self._u_tracked = float(u_applied)
 

@@ -66,7 +66,8 @@ class StageNode(NodeComponent):
                 self.dispatch(rq)
             return []
         if topic == "motor/cmd":
-            self.ctrl.track(motor_command_values(msg).voltage)
+            c = motor_command_values(msg)
+            self.ctrl.track(c.voltage, c.stamp_ns * 1e-9)
             return []
         stamp, value = self.extract(topic, msg)
         from .messages import stage_command

@@ -7,6 +7,13 @@ sample have arrived, it publishes (in this order) any stage requests on
 ``pointing/status`` (every ``status_decimation`` samples and at every phase
 change). ``/diagnostics`` carries its health once per ``diagnostics_period``.
 
+A start request is acknowledged by the stage's own commands: the mode in
+its ``StageCommand`` leaves ``idle``. When ``request_resend`` has passed
+after a start and the stage still says ``idle`` (the request was lost on
+the way: a reliable topic's queue overrun, a reader that came late), the
+same request is sent again, counted as ``requests_resent`` on
+``/diagnostics``, for as long as the supervisor wants that stage.
+
 Services for the optics bench: ``point`` (hubbeam_msgs/srv/Point: aim the
 spot at ``target_x`` on the PSD), ``stop`` and ``reset_fault``
 (std_srvs/srv/Trigger).
@@ -27,6 +34,8 @@ from .base import AgeStats, NodeComponent, Port, Publish, QOS_LATCHED, QOS_RELIA
 NODE_PARAMS = (
     ParamSpec("status_decimation", "int", "publish pointing/status every this many samples (and at each phase change)", 1, 100000),
     ParamSpec("diagnostics_period", "float", "period of /diagnostics", 0.01, 60.0, unit="s"),
+    ParamSpec("request_resend", "float", "send a start request again when the stage still says idle this long after it",
+              0.002, 10.0, unit="s"),
 )
 _INPUTS = ("encoder", "strain", "psd", "coarse/cmd", "fine/cmd")
 
@@ -63,6 +72,8 @@ class SupervisorNode(NodeComponent):
         self.fine_mode = ""
         self.dropped_reported = 0
         self.ages = {t: AgeStats() for t in _INPUTS}  # sample age of each input on arrival
+        self.unacked: dict[str, tuple[int, Any]] = {}  # stage -> (stamp sent, the start request) not yet acted on
+        self.requests_resent = 0
 
     def _sup_params(self) -> dict[str, Any]:
         names = {s.name for s in SUPERVISOR_PARAMS}
@@ -106,11 +117,15 @@ class SupervisorNode(NodeComponent):
                           hub_angle=fresh("encoder", got["encoder"]), strain_a=fresh("strain", sa),
                           strain_b=fresh("strain", sb), coarse_cmd=cc, fine_cmd=fc,
                           fine_fallback=(fmode == "fallback"), coarse_done=(cmode == "done"))
-        out: Publish = [
-            ("pointing/stage_request", M.stage_request(stamp, rq.action, rq.stage, rq.reason, rq.hub_angle,
-                                                       rq.u_applied, rq.target_x, rq.target_angle))
-            for rq in self.sup.take_requests()
-        ]
+        out: Publish = self._resend(stamp, {"coarse": cmode, "fine": fmode})
+        for rq in self.sup.take_requests():
+            m = M.stage_request(stamp, rq.action, rq.stage, rq.reason, rq.hub_angle, rq.u_applied, rq.target_x,
+                                rq.target_angle)
+            out.append(("pointing/stage_request", m))
+            if rq.action == "start":
+                self.unacked[rq.stage] = (stamp, m)
+            else:
+                self.unacked.pop(rq.stage, None)
         out.append(("motor/cmd", M.motor_command(stamp, u)))
         self.samples += 1
         if self.sup.phase is not phase0 or self.samples % self.params["status_decimation"] == 0:
@@ -118,6 +133,20 @@ class SupervisorNode(NodeComponent):
         if self.last_diag_ns is None or stamp - self.last_diag_ns >= self.params["diagnostics_period"] * 1e9 - 1:
             self.last_diag_ns = stamp
             out.append(("/diagnostics", self._diagnostics(stamp)))
+        return out
+
+    def _resend(self, stamp: int, modes: Mapping[str, str]) -> Publish:
+        """Start requests whose stage still says idle after ``request_resend``: sent again (a lost message)."""
+        out: Publish = []
+        wait = self.params["request_resend"] * 1e9
+        active = self.sup.active if self.unacked else None
+        for stage, (sent, m) in list(self.unacked.items()):
+            if modes.get(stage, "idle") != "idle" or active != stage:
+                del self.unacked[stage]  # acted on, or no longer wanted
+            elif stamp - sent >= wait - 1:
+                self.unacked[stage] = (stamp, m)
+                self.requests_resent += 1
+                out.append(("pointing/stage_request", m))
         return out
 
     def _status(self, stamp: int, u: float) -> Any:
@@ -135,6 +164,7 @@ class SupervisorNode(NodeComponent):
                 "last_command_v": f"{s['last_command']:.4f}", "samples_complete": self.sync.complete,
                 "samples_dropped": self.sync.dropped, "messages_late": self.sync.late,
                 "psd_invalid_readings": self.sup.psd_invalid, "loop_recoveries": self.sup.recoveries,
+                "requests_resent": self.requests_resent,
                 **{f"held_{k.replace('/', '_')}": n for k, n in self.sync.filled.items()}}
         for k, a in self.ages.items():
             vals.update(a.summary(f"age_{k.replace('/', '_')}"))
