@@ -39,8 +39,12 @@ def k_of(fr: dict) -> float:
     return fr["breakaway_ratio"] * RIG.coulomb / fr["presliding"]
 
 
-def run_fine(plant, ctrl: FineController, theta0: float, duration: float, seed: int = 7, kick: float = 0.0) -> dict:
-    """Hand over at rest at ``theta0`` (optionally after a kick of ``kick`` V for 2 ms, 5 ms before)."""
+def run_fine(plant, ctrl: FineController, theta0: float, duration: float, seed: int = 7, kick: float = 0.0,
+             lost: float = 0.0) -> dict:
+    """Hand over at rest at ``theta0`` (optionally after a kick of ``kick`` V for 2 ms, 5 ms before).
+
+    ``lost``: the fraction of PSD readings lost in transport (random samples, ``psd_lost``)."""
+    lose = np.random.default_rng(np.random.SeedSequence([seed, 0x105])).random(int(round(duration / RIG.dt))) < lost
     plant.reset(theta0)
     for k in range(7):
         plant.advance(kick if k < 2 else 0.0, RIG.dt)
@@ -53,7 +57,7 @@ def run_fine(plant, ctrl: FineController, theta0: float, duration: float, seed: 
     for k in range(n):
         o = plant.outputs()
         x, _, ok = psd.read(o["spot_x"], o["spot_y"])
-        u = dac(ctrl.step(k * RIG.dt, x, ok, float(enc.read(o["hub_angle"]))))
+        u = dac(ctrl.step(k * RIG.dt, x, ok, float(enc.read(o["hub_angle"])), psd_lost=bool(lose[k])))
         ctrl.track(u)
         spot[k], cmd[k] = plant.true_spot(), u
         modes.append(ctrl.mode)
@@ -311,3 +315,34 @@ def test_nominal_design_is_the_free_hub_lqg_only():
     r = run_fine(make_no_stiction_standin(RIG, 1), c, -2e-3 / RIG.D, 6.0, seed=4)
     assert set(r["modes"]) == {"free"}
     assert r["in_spec_at"] is not None and r["in_spec_at"] < 4.0
+
+
+def test_psd_readings_lost_in_transport_are_no_measurement_and_the_spec_is_still_reached(spring_ctrl):
+    """10 % of the PSD readings lost (the transport sweep loses about 8 %): the same hand-over as the soft
+    case reaches 50 um and holds; the published figure it must meet is the spec itself."""
+    r = run_fine(standin_from_settings(RIG, {"friction": SOFT}), spring_ctrl, 5e-3 / RIG.D, 11.0, seed=1, lost=0.10)
+    assert r["in_spec_at"] is not None and r["in_spec_at"] < 10.0
+    assert r["modes"][-1] == "hold"
+
+
+def test_a_lost_reading_does_not_restart_the_fallbacks_recovery_clock():
+    """Fall-back recovers after recover_time (0.5 s) of valid readings: a reading lost in transport does not
+    break that run of readings, while an out-of-range one does."""
+    def after(lost_kind: str) -> str:
+        c = FineController(RIG)
+        c.start(0.0, 0.0, 0.0)
+        t, k = 0.0, 0
+        for _ in range(100):  # 0.1 s out of range: the spot is lost -> fallback
+            c.step(t, math.nan, False, 0.0)
+            t += RIG.dt
+        assert c.mode == "fallback"
+        for k in range(600):  # 0.6 s in range, every 10th reading lost or out of range
+            if k % 10 == 5:
+                c.step(t, math.nan, lost_kind == "lost", 0.0, psd_lost=lost_kind == "lost")
+            else:
+                c.step(t, 1e-3, True, 0.0)
+            t += RIG.dt
+        return c.mode
+
+    assert after("lost") != "fallback"
+    assert after("out_of_range") == "fallback"

@@ -884,10 +884,14 @@ class FineController:
         if math.isfinite(float(u_applied)):
             self._u_tracked = float(u_applied)
 
-    def step(self, t: float, psd_x: float, psd_valid: bool, hub_angle: float) -> float:
+    def step(self, t: float, psd_x: float, psd_valid: bool, hub_angle: float, psd_lost: bool = False) -> float:
         """One sample: PSD reading (m; ``psd_valid`` False when out of range), encoder angle (rad).
 
-        Returns the command (V) for the coming sample period.
+        ``psd_lost``: this sample's PSD reading never came (lost in transport):
+        no measurement this sample, but not an out-of-range reading either (the
+        run of valid readings a recovery needs goes on; a loss longer than
+        ``lost_time`` still counts as a lost spot). Returns the command (V) for
+        the coming sample period.
         """
         if self._mode == "idle":
             return 0.0
@@ -895,12 +899,15 @@ class FineController:
         u_last = self._u_tracked if self._u_tracked is not None else self._u_prev
         self._u_tracked = None
         self._u_last = u_last
-        y = float(psd_x) if (psd_valid and psd_x is not None and math.isfinite(float(psd_x))) else None
-        if y is not None:
-            self._t_valid = t
-            self._n_valid += 1
+        if psd_lost:
+            y = None
         else:
-            self._n_valid = 0
+            y = float(psd_x) if (psd_valid and psd_x is not None and math.isfinite(float(psd_x))) else None
+            if y is not None:
+                self._t_valid = t
+                self._n_valid += 1
+            else:
+                self._n_valid = 0
         self._last_y = y
         self._theta = float(hub_angle)
         # background free-hub estimator (probe and free modes)

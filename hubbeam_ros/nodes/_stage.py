@@ -45,7 +45,8 @@ class StageNode(NodeComponent):
     def make_controller(self, params: Mapping[str, Any]) -> Any:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def compute(self, t: float, values: Mapping[str, Any]) -> tuple[float, str]:  # pragma: no cover
+    def compute(self, t: float, values: Mapping[str, Any], missing: tuple = ()) -> tuple[float, str]:  # pragma: no cover
+        """The stage's command for sample ``t``; ``missing`` names the readings lost in transport (held in ``values``)."""
         raise NotImplementedError
 
     def extract(self, topic: str, msg: Any) -> tuple[int, Any]:  # pragma: no cover
@@ -75,7 +76,7 @@ class StageNode(NodeComponent):
         out: Publish = []
         for s in self.sync.offer(topic, stamp, value):
             # a reading lost in transport holds its last value for this sample (counted in sync.filled)
-            u, mode = self.compute(s.stamp * 1e-9, s.values)
+            u, mode = self.compute(s.stamp * 1e-9, s.values, s.missing)
             out.append((f"{self.stage}/cmd", stage_command(s.stamp, u, self.stage, mode)))
         return out
 

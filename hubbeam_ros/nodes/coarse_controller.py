@@ -35,7 +35,7 @@ class CoarseControllerNode(StageNode):
         v = strain_gauges_values(msg)
         return v.stamp_ns, (v.strain_a, v.strain_b)
 
-    def compute(self, t: float, values: Mapping[str, Any]) -> tuple[float, str]:
+    def compute(self, t: float, values: Mapping[str, Any], missing: tuple = ()) -> tuple[float, str]:
         sa, sb = values["strain"]
         u = self.ctrl.step(t, values["encoder"], sa, sb)
         c = self.ctrl

@@ -36,9 +36,10 @@ class FineControllerNode(StageNode):
         v = joint_state_values(msg)
         return v.stamp_ns, v.angle
 
-    def compute(self, t: float, values: Mapping[str, Any]) -> tuple[float, str]:
+    def compute(self, t: float, values: Mapping[str, Any], missing: tuple = ()) -> tuple[float, str]:
         x, ok = values["psd"]
-        u = self.ctrl.step(t, x if ok else math.nan, ok, values["encoder"])
+        # a PSD reading lost in transport is no measurement (not the held one), as in the supervisor
+        u = self.ctrl.step(t, x if ok else math.nan, ok, values["encoder"], psd_lost="psd" in missing)
         return u, str(self.ctrl.mode)
 
     def dispatch(self, rq: Any) -> None:
