@@ -17,7 +17,7 @@ Process layouts (hubbeam_ros.launch_support.LAYOUTS):
 * ``lockstep``: every node its own process, ``plant_sim`` publishes ``/clock``
   and waits for each sample's command, the other nodes run on
   ``use_sim_time``: as fast as the graph allows, meant to repeat ``hubbeam sim``
-  (not yet bit for bit: see the README).
+  (bit for bit: test/test_ros_graph_real.py).
 
 ``loop_latency`` (s, default 0): the loop's latency designed in, for a
 layout whose 1 kHz path crosses processes (``nodes``): the amplifier writes

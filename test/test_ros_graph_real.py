@@ -229,3 +229,37 @@ def _graph_qos_problems(probe, ns: str) -> list[str]:
                 if ok == rclpy.qos.QoSCompatibility.ERROR:
                     problems.append(f"{topic}: {p.node_name} -> {s.node_name}: {reason}")
     return problems
+
+
+def test_lockstep_across_processes_repeats_the_embedded_run_bit_for_bit(ros_processes):
+    """Issue 7: the graph in lock-step over real DDS (every node its own process, ``plant_sim`` the
+    clock) is the same run as ``hubbeam sim`` with the same seed: every ``motor/cmd`` of the first
+    3.4 s (the slew, the capture, the hand-over at 3.2 s and the fine stage's probe) equal to the last
+    bit, compared with the embedded runtime's. (Measured once over 12 s with ``ros_demo --layout
+    lockstep --record``: all 12 000 samples of every topic equal; README.)"""
+    from hubbeam_msgs.msg import MotorCommand
+
+    from hubbeam_ros.nodes.messages import motor_command_values
+    from hubbeam_ros.runtime.embedded import EmbeddedRuntime
+    from hubbeam_ros.runtime.sim import build_graph, run_overrides
+
+    span_ns = 3_400_000_000
+    ref: dict[int, float] = {}
+    rt = EmbeddedRuntime()
+    build_graph(rt, run_overrides(0, 0.3, None))
+    rt.tap("motor/cmd", lambda m, now: ref.setdefault(motor_command_values(m).stamp_ns, motor_command_values(m).voltage))
+    rt.run_until(span_ns)
+
+    ns_name = f"hb_lockstep_{os.getpid()}"
+    ros_processes.launch("sim.launch.py", namespace=ns_name, layout="lockstep", seed=0, initial_angle=0.3)
+    with rh.Probe("lockstep_probe", ros_processes) as probe:
+        box = probe.subscribe(f"/{ns_name}/motor/cmd", MotorCommand,
+                              rclpy.qos.QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+        probe.spin_until(lambda: box.messages and rh.stamp_ns(box.messages[-1]) >= span_ns, 400.0,
+                         "lock-step motor/cmd up to 3.4 s of rig time")
+    got = {rh.stamp_ns(m): m.voltage for m in box.messages}
+    common = sorted(set(got) & set(ref))
+    assert len(common) >= 3300, f"only {len(common)} samples in common"
+    differ = [s for s in common if got[s] != ref[s]]
+    print(f"\nlock-step vs embedded: {len(common)} motor/cmd samples compared, {len(differ)} differ")
+    assert not differ, f"first difference at {differ[0] * 1e-9:.3f} s: {got[differ[0]]!r} vs {ref[differ[0]]!r}"

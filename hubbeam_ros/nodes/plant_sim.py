@@ -26,7 +26,7 @@ physics costs the graph's process nothing.
 
 Lock-step (``lockstep: true``): ``plant_sim`` is the clock of a simulation
 that runs across processes as fast as the graph allows (meant to repeat the
-embedded runtime's run; not yet bit for bit, see the README).
+embedded runtime's run bit for bit: test/test_ros_graph_real.py).
 It publishes ``/clock`` with each sample; the other nodes run with
 ``use_sim_time: true``. After publishing sample ``k`` it waits for the
 amplifier's command stamped ``t_k`` and only then advances one period and

@@ -42,11 +42,17 @@ def _launch_cmd(a: argparse.Namespace) -> list[str]:
     if a.graph == "sim":
         return ["ros2", "launch", "hubbeam_ros", "sim.launch.py", f"namespace:={ns}", f"seed:={a.seed}",
                 f"initial_angle:={a.initial_angle}", f"plant:={a.plant}", f"layout:={a.layout}",
-                f"physics:={a.physics}"]
+                f"physics:={a.physics}", f"loop_latency:={a.loop_latency}"] + _record_args(a)
     daq = (f"hubbeam_ros.rig.sim_daq:make_sim_daq,seed={a.seed},initial_angle={a.initial_angle},plant={a.plant},"
            f"process={1 if a.physics == 'process' else 0}")
     # as on the bench: the graph comes up idle, and the operator asks for pointing (see run_demo)
-    return ["ros2", "launch", "hubbeam_ros", "bench.launch.py", f"namespace:={ns}", f"daq:={daq}", "autostart:=false"]
+    return ["ros2", "launch", "hubbeam_ros", "bench.launch.py", f"namespace:={ns}", f"daq:={daq}", "autostart:=false"] \
+        + _record_args(a)
+
+
+def _record_args(a: argparse.Namespace) -> list[str]:
+    """``--record``: every topic to ``OUT/bag`` with ``ros2 bag record`` (the launch files' record:=true)."""
+    return ["record:=true", f"bag:={Path(a.out).resolve() / 'bag'}"] if a.record else []
 
 
 def _processes(root_pid: int) -> list[Any]:
@@ -215,8 +221,14 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         log.close()
     rig = load_rig()
     st = np.array([s for s, _, _ in truth], dtype=np.int64)
-    t = (st - first) * 1e-9 + rig.dt
     spot = np.array([x for _, x, _ in truth])
+    # scored as hubbeam sim scores its run: each sample once (lock-step offers the first sample again while
+    # the graph starts), the run's span only (the observer keeps listening for the last health reports)
+    st, keep = np.unique(st, return_index=True)
+    spot = spot[keep]
+    inside = st - first < int(round(span * 1e9))
+    st, spot = st[inside], spot[inside]
+    t = (st - first) * 1e-9 + rig.dt
     sst = np.array([s for s, _ in status], dtype=np.int64)
     order = np.argsort(sst, kind="stable")
     sst, sph = sst[order], [status[i][1] for i in order]
@@ -253,6 +265,9 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
             "supervisor_dropped": int(sup.get("samples_dropped", -1)),
             "supervisor_held": {k[5:]: int(v) for k, v in sup.items() if k.startswith("held_")},
             "plant_overruns": int(plant.get("overruns", -1)) if plant else None,
+            # lock-step: samples advanced with the held voltage because no command came within lockstep_timeout
+            # of wall time (a run with any is not the same run as hubbeam sim's)
+            "plant_lockstep_timeouts": int(plant.get("lockstep_timeouts", -1)) if plant else None,
             "daq_missed": int(daq.get("missed_samples", -1)) if daq else None,
             "rig_host_overruns": int(host.get("overruns", -1)) if host else None,
             "amplifier_deadline_trips": int(amp.get("deadline_trips", -1)),
@@ -298,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plant", default="hubbeam_ros.rig.standin:make_standin")
     ap.add_argument("--namespace", default="hubbeam")
     ap.add_argument("--out", default="bags/ros-demo")
+    ap.add_argument("--record", action="store_true", help="record every topic to OUT/bag (ros2 bag record)")
+    ap.add_argument("--loop-latency", type=float, default=0.0,
+                    help="sim graph: the loop's latency designed in, s (sim.launch.py loop_latency:=)")
     ap.add_argument("--startup-timeout", type=float, default=180.0)
     ap.add_argument("--lockstep-slowdown", type=float, default=20.0,
                     help="lock-step: allow this many seconds of wall time per simulated second")
