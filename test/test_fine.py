@@ -346,3 +346,28 @@ def test_a_lost_reading_does_not_restart_the_fallbacks_recovery_clock():
 
     assert after("lost") != "fallback"
     assert after("out_of_range") == "fallback"
+
+
+def test_after_warm_up_the_handover_identification_imports_nothing():
+    """The hold design for the identified stiffness is computed in mid-run; its first call imported
+    python-control and matplotlib (designs at start came from the cache): on the rig layout's real-time
+    loop that was a half-second without samples, 3 s after every hand-over (three 40 s runs braked at
+    6.0-6.2 s). After ``warm_up`` (which the real-time runtimes call before their loop) the
+    identification imports no module. In a fresh interpreter, so that no other test has imported them."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from hubbeam_ros.control.fine import FineController\n"
+        "from hubbeam_ros.rig import load_rig\n"
+        "c = FineController(load_rig())\n"
+        "c.warm_up()\n"
+        "before = set(sys.modules)\n"
+        "c.start(0.0, 0.0, 0.0)\n"
+        "c._identify(c._g0_nominal * 0.8123)\n"
+        "print(sorted(m for m in set(sys.modules) - before if '.' not in m))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", out.stdout

@@ -477,12 +477,15 @@ def _oscillatory_modes(A: np.ndarray, C: np.ndarray, dt: float, count: int) -> l
     return out
 
 
-def design_hold(rig: Rig, p: Mapping[str, Any], k_spring: float | None = None, model: HubBeamModel | None = None) -> LqgDesign:
-    """The stuck-hub LQG on the presliding-spring model at stiffness ``k_spring`` (default nominal)."""
+def design_hold(rig: Rig, p: Mapping[str, Any], k_spring: float | None = None, model: HubBeamModel | None = None,
+                cache: bool = True) -> LqgDesign:
+    """The stuck-hub LQG on the presliding-spring model at stiffness ``k_spring`` (default nominal).
+
+    ``cache=False`` computes it even when the design cache has it (warm-up)."""
     m = model if model is not None else HubBeamModel(rig, int(p["design_modes"]))
     k = rig.presliding_stiffness if k_spring is None else float(k_spring)
     A, B, C = symmetric_spot_model(m.linear("spring", k_spring=k), rig.dt)
-    d = design_lqg(
+    d = (design_lqg if cache else _design_lqg)(
         "hold", A, B, C, rig.dt,
         spot_tol=p["hold_spot_tol"], volt_tol=p["hold_volt_tol"], integral_hz=p["hold_integral_hz"],
         rolloff_hz=p["hold_rolloff_hz"], rolloff_order=int(p["hold_rolloff_order"]),
@@ -874,6 +877,18 @@ class FineController:
         self.stop()
         self._slip_corr = 1.0
         self._reset_state()
+
+    def warm_up(self) -> None:
+        """Do once, before a real-time loop, what the hand-over's identification does first.
+
+        The hold design for the identified stiffness is computed in mid-run
+        (:meth:`_identify`, about 3 ms); its first call would import
+        python-control (skipped at start when the designs come from the cache):
+        0.5 s and more without a sample on the rig layout's loop. One design
+        at a stiffness beside the nominal one, computed past the cache and
+        discarded, imports it now.
+        """
+        design_hold(self.rig, self.params, 1.001 * self._hold_nominal.k_spring, self.model, cache=False)
 
     def track(self, u_applied: float, t: float | None = None) -> None:
         """Report the command really applied over the present sample (after supervisor and DAC).

@@ -59,6 +59,12 @@ class StageNode(NodeComponent):
 
     def on_parameters(self, changed: Mapping[str, Any]) -> None:
         self.ctrl = self.make_controller(self.params)  # a new design, idle until the next start
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        warm = getattr(self.ctrl, "warm_up", None)
+        if warm is not None:
+            warm()
 
     def on_message(self, topic: str, msg: Any, now: int) -> Publish:
         if topic == "pointing/stage_request":

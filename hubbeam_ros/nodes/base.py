@@ -330,6 +330,14 @@ class NodeComponent:
     def on_parameters(self, changed: Mapping[str, Any]) -> None:
         pass
 
+    def warm_up(self) -> None:
+        """Called once before a real-time runtime starts its loop (rclpy nodes, ``rig_host``).
+
+        Import and compute now what a callback would otherwise do for the first
+        time in mid-run (a lazily imported library took half a second on the
+        1 kHz loop). The embedded runtime, on simulated time, does not call it.
+        """
+
     def on_service(self, name: str, request: Any, now: int) -> Any:
         """Answer a service call; return the response (a typestore instance)."""
         raise NotImplementedError(f"node '{self.node_name}' offers no service '{name}'")

@@ -256,6 +256,7 @@ def run_component(
         )
         from ..realtime import freeze_startup_objects
 
+        binding.component.warm_up()
         freeze_startup_objects()
         executor.spin()
         return 0

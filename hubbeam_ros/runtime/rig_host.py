@@ -395,6 +395,8 @@ def run_rig_host(argv: Sequence[str] | None = None) -> int:
             ex.add_node(node)
         host.host_node.get_logger().info(
             f"hosting {', '.join(host.order)} under {host.namespace} (loop on its own thread; DDS for the outside)")
+        for name in host.order:
+            host.rt.node(name).warm_up()  # what a callback would otherwise import or compute first in mid-run
         _quiet_interpreter()
         # the executor's thread holds the GIL for each service, parameter or inbound topic: at the
         # loop's priority, so that no ordinary thread can preempt it while the loop waits for the GIL

@@ -222,12 +222,13 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     rig = load_rig()
     st = np.array([s for s, _, _ in truth], dtype=np.int64)
     spot = np.array([x for _, x, _ in truth])
+    recv = np.array([r for _, _, r in truth], dtype=float)
     # scored as hubbeam sim scores its run: each sample once (lock-step offers the first sample again while
     # the graph starts), the run's span only (the observer keeps listening for the last health reports)
     st, keep = np.unique(st, return_index=True)
-    spot = spot[keep]
+    spot, recv = spot[keep], recv[keep]
     inside = st - first < int(round(span * 1e9))
-    st, spot = st[inside], spot[inside]
+    st, spot, recv = st[inside], spot[inside], recv[inside]
     t = (st - first) * 1e-9 + rig.dt
     sst = np.array([s for s, _ in status], dtype=np.int64)
     order = np.argsort(sst, kind="stable")
@@ -238,7 +239,7 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
     gaps = np.diff(st) // int(round(rig.dt * 1e9)) if st.size > 1 else np.zeros(0, dtype=np.int64)
     # the rig layout publishes plant/truth every truth_decimation samples (config/rig_host.yaml)
     truth_every = int(np.median(gaps)) if gaps.size else 1
-    age_obs = (np.array([r for _, _, r in truth], dtype=float) - st) * 1e-6
+    age_obs = (recv - st) * 1e-6
     sup = diags.get("hubbeam: pointing supervisor", {})
     amp = diags.get("hubbeam: amplifier", {})
     host = diags.get("hubbeam: rig_host", {})
