@@ -19,7 +19,7 @@
     # FAULT
     fault_strain: 1.8e-4          # strain (gauges saturate at 2.0e-4)
     fault_hub_travel: 0.8         # rad
-    sensor_timeout: 0.02          # s without a fresh sample
+    sensor_timeout: 0.02          # s without a fresh sample: encoder -> FAULT, gauges -> BRAKE, PSD -> spot not seen
     coarse_timeout: 20.0          # s in COARSE without a hand-off (0: never)
     # BRAKE: the loop cannot keep its rate (e.g. every node in its own process on a small PC)
     loop_window: 0.5              # s over which the sample rate is judged

@@ -63,7 +63,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         seed=args.seed, duration=args.duration, initial_angle=args.initial_angle, plant=args.plant,
         out=out, storage=args.storage, compression=args.compression, overwrite=args.overwrite, node_overrides=overrides,
         progress=None if args.quiet else print_progress, profile=args.profile,
-        transport=args.transport,
+        transport=args.transport, faults=args.fault,
     )
     s = res.summary
     if args.json:
@@ -224,6 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run through a seeded transport model (latency, drops, clock offsets, timer jitter): a YAML "
                         "file or a spec like 'seed=1; topic * latency=uniform(0.3ms,1.5ms) drop=0.01; node * jitter=0.2ms' "
                         "(hubbeam_ros/runtime/transport.py); its counts go in the JSON under 'transport'")
+    s.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault (repeatable): drop:TOPIC:P, delay:TOPIC:MS, nan:TOPIC:T0:T1, block:psd:T0:T1, "
+                        "stale:TOPIC:T0:T1, kill:NODE:T, kick:T:IMPULSE (N m s); times in s of rig time "
+                        "(hubbeam_ros/runtime/faults.py); what each did goes in the JSON under 'faults'")
     s.add_argument("--loop-latency", type=float, default=0.0, metavar="S",
                    help="the loop's latency designed in, s (with --transport: the amplifier writes sample t_k's command "
                         "at t_k + S and the coarse stage is designed for S; default 0: none)")

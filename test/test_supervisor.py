@@ -203,11 +203,35 @@ def test_fine_to_hold_and_back(rig):
     assert len(f.requests) == n_req
 
 
+def test_a_non_finite_reading_is_no_reading_and_the_silence_rules_decide(rig):
+    """One policy per input (issue 8): a NaN encoder or gauge reading is a lost reading. One of them is
+    ridden through; the encoder NaN for longer than sensor_timeout is a silent encoder (FAULT, 0 V);
+    the gauges NaN that long brake the hub (BRAKE)."""
+    n = int(round(Supervisor(rig).params["sensor_timeout"] / rig.dt)) + 2
+    for bad, phase, word in (({"hub": float("nan")}, Phase.FAULT, "encoder"), ({"sa": float("inf")}, Phase.BRAKE, "strain")):
+        sup = Supervisor(rig)
+        f = Feed(sup, rig)
+        f(5, valid=False)
+        f(1, valid=False, coarse=0.5, **bad)
+        assert sup.phase is Phase.COARSE  # one reading: ridden through
+        f(n, valid=False, coarse=0.5, **bad)
+        assert sup.phase is phase and word in sup.transitions[-1][3]
+        assert sup.nonfinite["encoder" if "hub" in bad else "strain"] == n + 1
+
+
+def test_strain_beyond_its_limit_brakes_the_hub_to_rest_instead_of_letting_it_coast(rig):
+    """A knock that bends the beams beyond fault_strain: the hub is braked on the encoder (it used to be a
+    fault at 0 V, the hub coasting away)."""
+    sup = Supervisor(rig)
+    f = Feed(sup, rig)
+    f(5, valid=False)
+    f(1, valid=False, coarse=0.5, sb=1.9e-4)
+    assert sup.phase is Phase.BRAKE and "beyond the limit" in sup.transitions[-1][3]
+    assert sup.strain_limit_brakes == 1
+
+
 @pytest.mark.parametrize("bad", [
     {"coarse": float("nan")},
-    {"hub": float("nan")},
-    {"sa": float("inf")},
-    {"sb": 1.9e-4},
     {"hub": 0.9},
 ])
 def test_faults_give_zero_volts_until_reset(rig, bad):
@@ -308,8 +332,8 @@ def test_a_lost_first_encoder_reading_defers_the_coarse_start_instead_of_startin
 
 def test_every_input_late_together_is_a_slow_loop_to_brake_not_a_silent_sensor_to_fault():
     """At 40 Hz every sample is 25 ms after the last, beyond sensor_timeout (20 ms): the loop is slow,
-    so the supervisor brakes (encoder rate feedback) instead of faulting to a coasting 0 V; a sensor
-    silent while the others keep the rate is still a fault."""
+    so the supervisor brakes (encoder rate feedback) instead of faulting to a coasting 0 V; the encoder
+    silent while the others keep the rate is still a fault (the gauges silent: a brake, tests below)."""
     from hubbeam_ros.control.supervisor import Phase, Supervisor
     from hubbeam_ros.rig import load_rig
 
@@ -323,10 +347,10 @@ def test_every_input_late_together_is_a_slow_loop_to_brake_not_a_silent_sensor_t
                      coarse_cmd=1.0, fine_cmd=0.0)
     assert sup.phase is Phase.BRAKE and u < 0.0
     sup2 = Supervisor(rig, {"autostart": True})
-    for k in range(1, 200):  # 1 kHz, but the strain gauges fall silent after 50 ms
-        sup2.step(k * 1e-3, psd_valid=False, psd_x=None, hub_angle=0.0,
-                  strain_a=0.0 if k < 50 else None, strain_b=0.0 if k < 50 else None, coarse_cmd=0.0, fine_cmd=0.0)
-    assert sup2.phase is Phase.FAULT and "strain" in sup2.status()["fault_reason"]
+    for k in range(1, 200):  # 1 kHz, but the encoder falls silent after 50 ms
+        sup2.step(k * 1e-3, psd_valid=False, psd_x=None, hub_angle=0.0 if k < 50 else None,
+                  strain_a=0.0, strain_b=0.0, coarse_cmd=0.0, fine_cmd=0.0)
+    assert sup2.phase is Phase.FAULT and "encoder" in sup2.status()["fault_reason"]
 
 
 def test_a_psd_reading_in_range_without_a_position_is_a_lost_reading_as_for_the_fine_stage(rig):
@@ -392,3 +416,73 @@ def test_recoveries_are_bounded_and_a_loop_that_stays_slow_still_ends_in_fault(r
     assert i_rest == len(log) - 2
     ok, _ = sup.reset_fault()
     assert ok and sup.recoveries == 0
+
+
+# -- one policy per input when it falls silent (issue 8) ---------------------------------------
+def _silent_run(sup, *, strain_silent=(1e9, 1e9), psd_silent=(1e9, 1e9), steps=6000, omega0=0.3):
+    """A crude hub turning at omega0 under COARSE (the stages' commands 0 V); the gauges and/or the PSD
+    give no reading (None) between their two times."""
+    t, theta, omega = 0.0, 0.0, omega0
+    log = []
+    for _ in range(steps):
+        t += 1e-3
+        s = None if strain_silent[0] <= t < strain_silent[1] else 0.0
+        pv = None if psd_silent[0] <= t < psd_silent[1] else False
+        u = sup.step(t, psd_valid=pv, psd_x=None, hub_angle=theta, strain_a=s, strain_b=s, coarse_cmd=0.0,
+                     fine_cmd=0.0)
+        log.append((t, sup.phase, u))
+        if sup.phase is Phase.BRAKE:
+            omega += 1e-3 * 0.2 * (u - 0.8 * omega) / 0.545
+        theta += omega * 1e-3
+        if sup.phase is Phase.FAULT:
+            break
+    return log, omega
+
+
+def test_a_silent_psd_in_coarse_is_no_fault_the_capture_just_waits(rig):
+    """The coarse stage does not use the PSD: the PSD silent for 1 s (fifty times sensor_timeout) in COARSE
+    leaves the phase alone (it used to latch a fault at 0 V with the hub slewing)."""
+    sup = Supervisor(rig, {"autostart": True})
+    log, _ = _silent_run(sup, psd_silent=(0.5, 1.5), steps=2000)
+    assert all(p is Phase.COARSE for t, p, _ in log if t > 0.01), sup.status()["fault_reason"]
+
+
+def test_a_silent_psd_in_fine_is_a_lost_spot_back_to_coarse(rig):
+    sup, f = _to_fine(rig)
+    n = sup.params["lost_samples"]
+    f(n + int(round(sup.params["sensor_timeout"] / rig.dt)) + 2, x=0.0, valid=None)  # no PSD reading at all
+    assert sup.phase is Phase.COARSE and "lost" in sup.transitions[-1][3]
+
+
+def test_silent_strain_gauges_brake_the_hub_to_rest_on_the_encoder_then_coarse_once_they_are_back(rig):
+    sup = Supervisor(rig, {"autostart": True})
+    log, omega = _silent_run(sup, strain_silent=(0.5, 2.0), steps=6000)
+    phases = [p for _, p, _ in log]
+    i_brake = phases.index(Phase.BRAKE)
+    assert log[i_brake][0] == pytest.approx(0.5 + sup.params["sensor_timeout"], abs=2e-3)
+    assert "strain" in sup.transitions[1][3] and sup.strain_brakes == 1
+    assert Phase.FAULT not in phases and phases[-1] is Phase.COARSE and abs(omega) < 0.002
+    assert "strain gauges are back" in sup.transitions[-1][3]
+
+
+def test_strain_gauges_that_stay_silent_end_in_fault_at_rest(rig):
+    sup = Supervisor(rig, {"autostart": True, "loop_recover_timeout": 1.0})
+    log, omega = _silent_run(sup, strain_silent=(0.5, 1e9), steps=9000)
+    assert log[-1][1] is Phase.FAULT and log[-1][2] == 0.0 and abs(omega) < 0.002
+    assert "strain gauges fell silent" in sup.status()["fault_reason"]
+
+
+def test_a_driving_stage_that_falls_silent_is_replaced_not_held(rig):
+    """A killed or hung stage: its last command was held, for ever (a fine stage killed in mid-pulse
+    would have kept up to 8 V on the motor). Silent for sensor_timeout while it drives: the fine stage
+    hands back to COARSE; the coarse stage is braked out."""
+    n = int(round(Supervisor(rig).params["sensor_timeout"] / rig.dt)) + 2
+    sup, f = _to_fine(rig)
+    f(n, x=0.0, fine=None)
+    assert sup.phase is Phase.COARSE and "no fine command" in sup.transitions[-1][3]
+    assert sup.stage_silent_events == 1
+    sup2 = Supervisor(rig)
+    f2 = Feed(sup2, rig)
+    f2(5, valid=False)
+    f2(n, valid=False, coarse=None)
+    assert sup2.phase is Phase.BRAKE and "no coarse command" in sup2.transitions[-1][3]

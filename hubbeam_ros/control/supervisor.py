@@ -13,8 +13,17 @@ Phases (:class:`Phase`)::
     FINE --PSD reading within rig.fine_bound for hold_settle_time--> HOLD
     HOLD --reading outside the bound for hold_exit_samples--> FINE
     FINE/HOLD --spot lost for lost_samples (or the fine stage falls back)--> COARSE
-    any --non-finite command or reading, strain or hub travel beyond limits,
-          a sensor silent for sensor_timeout, coarse timeout--> FAULT (0 V)
+    any --non-finite command, hub travel beyond its limit, the encoder silent
+          for sensor_timeout, coarse timeout--> FAULT (0 V)
+    COARSE/FINE/HOLD --the gauges silent for sensor_timeout, or either gauge
+          beyond fault_strain (a knock), or the coarse stage's commands
+          silent while it drives--> BRAKE (below); at rest, COARSE again once
+          the cause is gone, else FAULT
+    FINE/HOLD --the fine stage's commands silent for sensor_timeout--> COARSE
+    a non-finite reading is no reading (the silence rules above decide)
+    the PSD silent for sensor_timeout: no fault; the spot counts as not seen
+          (in FINE/HOLD the spot-lost rule hands back to COARSE; in COARSE the
+          capture waits, and the coarse timeout ends it)
     COARSE/FINE/HOLD --fewer than loop_min_rate of the samples over loop_window
           (the loop cannot keep its rate)--> BRAKE: the hub brought to rest by
           encoder rate feedback (collocated, so stable at any loop rate); once at
@@ -97,9 +106,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("lost_samples", "int", "Consecutive samples without a PSD reading before FINE/HOLD falls back to COARSE", 1, 100000),
     ParamSpec("hold_settle_time", "float", "FINE -> HOLD after the PSD reading stays within rig.fine_bound of the target this long", 0.0, 60.0, unit="s"),
     ParamSpec("hold_exit_samples", "int", "HOLD -> FINE after this many consecutive readings outside the bound", 1, 100000),
-    ParamSpec("fault_strain", "float", "FAULT when either gauge reads beyond this |strain|", 1e-6, 1e-2),
+    ParamSpec("fault_strain", "float", "BRAKE when either gauge reads beyond this |strain| (the beams at risk)", 1e-6, 1e-2),
     ParamSpec("fault_hub_travel", "float", "FAULT when |hub angle| exceeds this", 0.01, 10.0, unit="rad"),
-    ParamSpec("sensor_timeout", "float", "FAULT when a sensor gives no fresh sample for this long", 0.001, 10.0, unit="s"),
+    ParamSpec("sensor_timeout", "float", "A sensor with no fresh sample for this long is silent (encoder: FAULT; gauges: BRAKE; PSD: spot not seen)", 0.001, 10.0, unit="s"),
     ParamSpec("coarse_timeout", "float", "FAULT when COARSE has not handed off after this long (0: never)", 0.0, 600.0, unit="s"),
     ParamSpec("loop_window", "float", "The loop's sample rate is judged over this window", 0.05, 10.0, unit="s"),
     ParamSpec("loop_min_rate", "float", "BRAKE when fewer than this fraction of the window's samples arrive "
@@ -202,6 +211,16 @@ class Supervisor:
         #: times the pointing resumed by itself after a brake (see loop_recoveries)
         self.recoveries = 0
         self.loop_rate = float("nan")
+        self._brake_cause = "loop"  # why the present BRAKE: 'loop' (too few samples) or 'strain' (gauges silent)
+        #: brakes because the strain gauges fell silent / read beyond fault_strain
+        self.strain_brakes = 0
+        self.strain_limit_brakes = 0
+        #: a driving stage's commands silent for sensor_timeout (coarse: brake; fine: back to coarse)
+        self.stage_silent_events = 0
+        #: non-finite readings, per input (each is no reading)
+        self.nonfinite = {"encoder": 0, "strain": 0}
+        self._stage_fresh: dict[str, float | None] = {"coarse": None, "fine": None}
+        self._stage_cmd = {"coarse": 0.0, "fine": 0.0}
         # counters
         self._cap_n = 0
         self._cap_lo = math.inf
@@ -331,8 +350,8 @@ class Supervisor:
         hub_angle: float | None,
         strain_a: float | None,
         strain_b: float | None,
-        coarse_cmd: float,
-        fine_cmd: float,
+        coarse_cmd: float | None,
+        fine_cmd: float | None,
         fine_fallback: bool = False,
         coarse_done: bool | None = None,
     ) -> float:
@@ -348,8 +367,10 @@ class Supervisor:
             PSD x reading, m (NaN or None when not in range).
         hub_angle, strain_a, strain_b : float or None
             Encoder (rad) and gauge readings; None when no fresh sample arrived.
-        coarse_cmd, fine_cmd : float
-            The stages' commands for this sample, V.
+        coarse_cmd, fine_cmd : float or None
+            The stages' commands for this sample, V; None when it did not
+            arrive (the stage's last one is held; silent for sensor_timeout
+            while it drives: see the phases).
         fine_fallback : bool
             The fine stage asks to hand back (its ``status()['fallback']``).
         coarse_done : bool or None
@@ -364,10 +385,23 @@ class Supervisor:
         self._t = t
         p = self.params
         r = self.rig
+        # --- a non-finite reading is no reading (one policy per input: the silence rules decide)
+        if hub_angle is not None and not _finite(hub_angle):
+            self.nonfinite["encoder"] += 1
+            hub_angle = None
+        if strain_a is not None and strain_b is not None and not (_finite(strain_a) and _finite(strain_b)):
+            self.nonfinite["strain"] += 1
+            strain_a = strain_b = None
+        # --- the stages' commands: a lost one holds the stage's last
+        for stage, cmd in (("coarse", coarse_cmd), ("fine", fine_cmd)):
+            if cmd is not None:
+                self._stage_fresh[stage] = t
+                self._stage_cmd[stage] = float(cmd)
+        coarse_cmd, fine_cmd = self._stage_cmd["coarse"], self._stage_cmd["fine"]
         # --- sensor bookkeeping
         if hub_angle is not None:
             self._fresh["encoder"] = t
-            self._hub = float(hub_angle) if _finite(hub_angle) else float("nan")
+            self._hub = float(hub_angle)
         if strain_a is not None and strain_b is not None:
             self._fresh["strain"] = t
         if psd_valid is not None:
@@ -402,6 +436,11 @@ class Supervisor:
             self._started = True
             if p["autostart"] and self._phase is Phase.IDLE:
                 self._go(t, Phase.COARSE, "autostart")
+        # --- one policy per input when it falls silent (sensor_timeout): the encoder -> FAULT (below; the
+        # brake needs it), the gauges -> BRAKE on the encoder, the PSD -> the spot is not seen
+        silent = self._silent(t)
+        if "psd" in silent:
+            self._psd_valid = False
         # --- faults (every phase but FAULT)
         degraded = self._degraded(t)
         if self._phase is not Phase.FAULT:
@@ -411,10 +450,32 @@ class Supervisor:
             if why and not slow_loop:
                 self._fault_reason = why
                 self._go(t, Phase.FAULT, why)
-        # --- the loop cannot keep its rate: bring the rig to rest
+        # --- the loop cannot keep its rate, or the gauges are silent: bring the rig to rest
         if self._phase in (Phase.COARSE, Phase.FINE, Phase.HOLD) and degraded:
+            self._brake_cause = "loop"
             self._go(t, Phase.BRAKE, f"the loop keeps {self.loop_rate:.0f} Hz of {1.0 / self.rig.dt:.0f} Hz over "
                                      f"{p['loop_window']:g} s: braking the hub to rest")
+        elif self._phase in (Phase.COARSE, Phase.FINE, Phase.HOLD) and "strain" in silent:
+            self._brake_cause = "strain"
+            self.strain_brakes += 1
+            self._go(t, Phase.BRAKE, f"no strain sample for {silent['strain']:.3f} s: braking the hub to rest "
+                                     f"on the encoder")
+        elif self._phase in (Phase.COARSE, Phase.FINE, Phase.HOLD) and strain_a is not None and \
+                max(abs(float(strain_a)), abs(float(strain_b))) > p["fault_strain"]:
+            st = max(abs(float(strain_a)), abs(float(strain_b)))
+            self._brake_cause = "strain_limit"
+            self.strain_limit_brakes += 1
+            self._go(t, Phase.BRAKE, f"strain {st * 1e6:.1f} microstrain beyond the limit "
+                                     f"{p['fault_strain'] * 1e6:.1f}: braking the hub to rest")
+        elif self._phase is Phase.COARSE and self._stage_silent(t, "coarse"):
+            self._brake_cause = "coarse_silent"
+            self.stage_silent_events += 1
+            self._go(t, Phase.BRAKE, f"no coarse command for {t - self._stage_fresh['coarse']:.3f} s: "
+                                     f"braking the hub to rest")
+        elif self._phase in (Phase.FINE, Phase.HOLD) and self._stage_silent(t, "fine"):
+            self.stage_silent_events += 1
+            self._go(t, Phase.COARSE, f"no fine command for {t - self._stage_fresh['fine']:.3f} s: "
+                                      f"the coarse stage takes over")
         # --- phase logic
         ph = self._phase
         if ph is Phase.COARSE:
@@ -482,19 +543,29 @@ class Supervisor:
                 self._rest_since = t
             at_rest = t - self._rest_since
             if at_rest >= p["brake_rest_time"]:
-                healthy = self.loop_rate >= p["loop_recover_rate"] / self.rig.dt and not self._degraded(t)
+                healthy = (self.loop_rate >= p["loop_recover_rate"] / self.rig.dt and not self._degraded(t)
+                           and "strain" not in self._silent(t) and not self._stage_silent(t, "coarse"))
                 if healthy and self.recoveries < p["loop_recoveries"]:
                     # the loop keeps its rate again: point again from rest, as a new point() would
                     self.recoveries += 1
                     self._rest_since = None
-                    self._go(t, Phase.COARSE, f"the loop keeps {self.loop_rate:.0f} Hz again: pointing again from rest "
+                    back = {"loop": f"the loop keeps {self.loop_rate:.0f} Hz again",
+                            "strain": "the strain gauges are back",
+                            "strain_limit": "the hub at rest after the strain limit",
+                            "coarse_silent": "the coarse stage answers again"}[self._brake_cause]
+                    self._go(t, Phase.COARSE, f"{back}: pointing again from rest "
                                               f"(recovery {self.recoveries} of {p['loop_recoveries']})")
                     return 0.0
                 if not healthy and at_rest < p["brake_rest_time"] + p["loop_recover_timeout"] and \
                         self.recoveries < p["loop_recoveries"]:
-                    self._detail = f"at rest, waiting for the loop to recover ({self.loop_rate:.0f} Hz)"
+                    self._detail = (f"at rest, waiting for the loop to recover ({self.loop_rate:.0f} Hz)"
+                                    if self._brake_cause == "loop" else f"at rest, waiting ({self._brake_cause})")
                 else:
-                    why = (f"brought to rest after the loop fell to {self.loop_rate:.0f} Hz"
+                    cause = {"loop": f"the loop fell to {self.loop_rate:.0f} Hz",
+                             "strain": "the strain gauges fell silent",
+                             "strain_limit": "the strain went beyond its limit",
+                             "coarse_silent": "the coarse stage fell silent"}[self._brake_cause]
+                    why = (f"brought to rest after {cause}"
                            + (f" ({self.recoveries} recoveries already)" if self.recoveries else "")
                            + "; reset_fault() to go on")
                     self._fault_reason = why
@@ -508,23 +579,25 @@ class Supervisor:
     def _reset_freshness(self, t: float) -> None:
         for k in self._fresh:
             self._fresh[k] = t
+        for k in self._stage_fresh:
+            self._stage_fresh[k] = t
+
+    def _stage_silent(self, t: float, stage: str) -> bool:
+        last = self._stage_fresh[stage]
+        return last is not None and t - last > self.params["sensor_timeout"] + 1e-9
+
+    def _silent(self, t: float) -> dict[str, float]:
+        """Inputs with no fresh sample for more than ``sensor_timeout``: name -> seconds since the last."""
+        lim = self.params["sensor_timeout"] + 1e-9
+        return {name: t - last for name, last in self._fresh.items() if last is not None and t - last > lim}
 
     def _fault_check(self, t, hub_angle, strain_a, strain_b, coarse_cmd, fine_cmd) -> str:
         p = self.params
-        for name, last in self._fresh.items():
-            if last is not None and t - last > p["sensor_timeout"] + 1e-9:
-                return f"sensor timeout: no {name} sample for {t - last:.3f} s"
-        if hub_angle is not None:
-            if not _finite(hub_angle):
-                return "non-finite encoder reading"
-            if abs(float(hub_angle)) > p["fault_hub_travel"]:
-                return f"hub angle {float(hub_angle):.4f} rad beyond the travel limit {p['fault_hub_travel']:g} rad"
-        if strain_a is not None and strain_b is not None:
-            if not (_finite(strain_a) and _finite(strain_b)):
-                return "non-finite strain reading"
-            s = max(abs(float(strain_a)), abs(float(strain_b)))
-            if s > p["fault_strain"]:
-                return f"strain {s * 1e6:.1f} microstrain beyond the limit {p['fault_strain'] * 1e6:.1f}"
+        last = self._fresh["encoder"]
+        if last is not None and t - last > p["sensor_timeout"] + 1e-9:
+            return f"sensor timeout: no encoder sample for {t - last:.3f} s"
+        if hub_angle is not None and abs(float(hub_angle)) > p["fault_hub_travel"]:
+            return f"hub angle {float(hub_angle):.4f} rad beyond the travel limit {p['fault_hub_travel']:g} rad"
         act = self.active
         if act == "coarse" and not _finite(coarse_cmd):
             return "non-finite coarse command"
@@ -552,7 +625,10 @@ class Supervisor:
             self._cap_n += 1
             n = self._cap_n
             self._detail = f"spot captured, settling ({n}/{p['handoff_samples']})"
-            if n >= p["handoff_samples"]:
+            if n >= p["handoff_samples"] and self._stage_silent(t, "fine"):
+                # no hand-over to a fine stage that does not answer (killed, hung): the coarse stage holds
+                self._detail = f"spot captured, but no fine command for {t - self._stage_fresh['fine']:.3f} s"
+            elif n >= p["handoff_samples"]:
                 self._handover_at = t
                 self._go(t, Phase.FINE, f"spot within {(r.capture_radius - p['handoff_margin']) * 1e3:.1f} mm and rig quiet for {n} samples")
         else:

@@ -118,6 +118,7 @@ class PlantSim(NodeComponent):
         self.overruns = 0
         self.clock_jumps = 0
         self.lockstep_timeouts = 0
+        self.kicks = 0
         self.waiting_since: int | None = None
         self.last_diag: int | None = None
         self.first_now: int | None = None
@@ -155,6 +156,15 @@ class PlantSim(NodeComponent):
         if self.lockstep:
             out.insert(0, ("/clock", M.clock(self.t_plant)))
         return out
+
+    def kick(self, impulse: float) -> None:
+        """A knock on the hub (fault injection, :mod:`hubbeam_ros.runtime.faults`): ``impulse`` N m s."""
+        plant = getattr(self, "plant", None)
+        if plant is None or not callable(getattr(plant, "kick", None)):
+            what = "physics 'process'" if self.physics is not None else f"the plant {self.params['plant']}"
+            raise PluginError(f"plant_sim: {what} cannot be knocked (the plant needs a kick(impulse) method)")
+        plant.kick(float(impulse))
+        self.kicks += 1
 
     # -- callbacks ----------------------------------------------------------------------
     def on_message(self, topic: str, msg: Any, now: int) -> Publish:

@@ -110,12 +110,13 @@ class SupervisorNode(NodeComponent):
         fc, fmode = got["fine/cmd"]
         self.fine_mode = fmode
         phase0 = self.sup.phase
-        # a sensor reading lost in transport is not fresh (None): the supervisor's sensor_timeout
-        # decides when sustained loss is a fault; a lost stage command holds the stage's last one
+        # a reading or a stage command lost in transport is not fresh (None): the supervisor holds a
+        # stage's last command, and its silence rules (sensor_timeout) decide what sustained loss means
         fresh = lambda topic, v: None if topic in missing else v  # noqa: E731
         u = self.sup.step(t, psd_valid=fresh("psd", ok), psd_x=fresh("psd", x if ok else None),
                           hub_angle=fresh("encoder", got["encoder"]), strain_a=fresh("strain", sa),
-                          strain_b=fresh("strain", sb), coarse_cmd=cc, fine_cmd=fc,
+                          strain_b=fresh("strain", sb), coarse_cmd=fresh("coarse/cmd", cc),
+                          fine_cmd=fresh("fine/cmd", fc),
                           fine_fallback=(fmode == "fallback"), coarse_done=(cmode == "done"))
         out: Publish = self._resend(stamp, {"coarse": cmode, "fine": fmode})
         for rq in self.sup.take_requests():
@@ -164,6 +165,9 @@ class SupervisorNode(NodeComponent):
                 "last_command_v": f"{s['last_command']:.4f}", "samples_complete": self.sync.complete,
                 "samples_dropped": self.sync.dropped, "messages_late": self.sync.late,
                 "psd_invalid_readings": self.sup.psd_invalid, "loop_recoveries": self.sup.recoveries,
+                "strain_brakes": self.sup.strain_brakes, "strain_limit_brakes": self.sup.strain_limit_brakes,
+                "stage_silent_events": self.sup.stage_silent_events,
+                **{f"nonfinite_{k}": n for k, n in self.sup.nonfinite.items()},
                 "requests_resent": self.requests_resent,
                 **{f"held_{k.replace('/', '_')}": n for k, n in self.sync.filled.items()}}
         for k, a in self.ages.items():

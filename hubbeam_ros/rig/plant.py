@@ -165,6 +165,19 @@ class HubBeamPlant:
             self._advance_const(t_end - self.t)
         self.t = t_end
 
+    def kick(self, impulse: float) -> None:
+        """A knock on the hub: an angular impulse of ``impulse`` N m s, as an instantaneous momentum change.
+
+        The generalised velocities jump by ``M^-1 [impulse, 0, ...]`` (the hub's
+        coordinate is the first); positions, friction state and time are kept.
+        """
+        imp = float(impulse)
+        if not math.isfinite(imp):
+            raise ValueError(f"non-finite impulse {impulse!r}")
+        e = np.zeros(self.nd)
+        e[0] = imp
+        self.x[self.nd:] += np.linalg.solve(self.model.M, e)
+
     def outputs(self) -> dict[str, float]:
         """Noise-free physical values now (contract keys)."""
         theta, sa, sb, wd, dwd = (self._out_rows @ self.x[: self.nd]).tolist()

@@ -105,6 +105,10 @@ class EmbeddedRuntime:
         Delivery latency, drops, order, node clock offsets and timer jitter
         (:mod:`hubbeam_ros.runtime.transport`); None: synchronous and ideal.
         What the model did: :meth:`transport_summary`.
+    faults : FaultPlan, optional
+        Faults to inject (:mod:`hubbeam_ros.runtime.faults`): publications
+        dropped, changed or silenced, nodes killed, knocks on the hub (through
+        ``plant_sim``'s ``kick``). Delay faults go in ``transport``.
     """
 
     def __init__(
@@ -116,8 +120,10 @@ class EmbeddedRuntime:
         start_ns: int = 0,
         profile: bool = False,
         transport: Any = None,
+        faults: Any = None,
     ) -> None:
         self.namespace = namespace if namespace.startswith("/") else "/" + namespace
+        self._faults = faults if faults else None
         self.recorder = recorder
         self.remap = dict(remap or {})
         self.now = int(start_ns)
@@ -211,7 +217,21 @@ class EmbeddedRuntime:
                 raise GraphError(
                     f"node '{node.name}' published on {full}, which it did not declare; declared: {', '.join(node.pubs)}"
                 )
+            if self._faults is not None:
+                msg = self._faults.on_publish(full, msg, self.now)
+                if msg is None:
+                    continue
             self._queue.append((full, node.name, msg))
+
+    def _faulted(self, name: str, t: int) -> bool:
+        """Faults due at ``t``: knocks on the hub given; whether node ``name`` has been killed."""
+        f = self._faults
+        for imp in f.due_kicks(t):
+            plant = self._nodes.get("plant_sim")
+            if plant is None or not hasattr(plant.comp, "kick"):
+                raise GraphError("kick: the graph has no plant_sim to knock")
+            plant.comp.kick(imp)
+        return f.killed(name, t)
 
     def _deliver(self) -> None:
         q = self._queue
@@ -225,6 +245,8 @@ class EmbeddedRuntime:
             for fn in self._taps.get(full, ()):
                 fn(msg, self.now)
             for node, handler in self._subs.get(full, ()):
+                if self._faults is not None and self._faults.killed(node.name, self.now):
+                    continue
                 if prof:
                     t0 = time.perf_counter_ns()
                     out = handler(msg, self.now)
@@ -245,6 +267,9 @@ class EmbeddedRuntime:
             t, order, name = heapq.heappop(timers)
             self.now = t
             node = self._nodes[name]
+            if self._faults is not None and self._faulted(name, t):
+                heapq.heappush(timers, (t + self._periods[name], order, name))
+                continue
             if prof:
                 t0 = time.perf_counter_ns()
                 out = node.comp.on_timer(t)
@@ -296,6 +321,8 @@ class EmbeddedRuntime:
     def call(self, node_name: str, service: str, request: Any) -> Any:
         """Call a node's service now; what the node publishes in response is delivered at once."""
         comp = self.node(node_name)
+        if self._faults is not None and self._faults.killed(node_name, self.now):
+            raise GraphError(f"node '{node_name}' was killed (fault injection): no service answers")
         names = {s.name for s in comp.services}
         if service not in names:
             raise GraphError(f"node '{node_name}' offers no service '{service}'; it offers: {', '.join(sorted(names)) or 'none'}")
@@ -338,6 +365,10 @@ class EmbeddedRuntime:
                 raise GraphError(
                     f"node '{node.name}' published on {full}, which it did not declare; declared: {', '.join(node.pubs)}"
                 )
+            if self._faults is not None:
+                msg = self._faults.on_publish(full, msg, now)
+                if msg is None:
+                    continue
             self.published += 1
             tr.published(full)
             if rec is not None:
@@ -364,6 +395,8 @@ class EmbeddedRuntime:
         sub, handler, msg, full, link, seq, sent_at = ev
         if not link.accept(seq, sent_at, self.now):
             return
+        if self._faults is not None and self._faults.killed(sub.name, self.now):
+            return
         local = self.now + self._offsets[sub.name]
         if self.profile:
             t0 = time.perf_counter_ns()
@@ -389,6 +422,10 @@ class EmbeddedRuntime:
             if rank == 0:
                 name, due = payload
                 node = self._nodes[name]
+                if self._faults is not None and self._faulted(name, t):
+                    nxt, fire = tr.next_firing(name, due, self._periods[name], t)
+                    self._push(fire, 0, order, (name, nxt))
+                    continue
                 tr.fired(name)
                 local = t + self._offsets[name]
                 if prof:

@@ -14,7 +14,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -101,6 +101,7 @@ def run_sim(
     progress: Callable[[float, float], None] | None = None,
     profile: bool = False,
     transport: Any = None,
+    faults: Sequence[str] = (),
 ) -> SimResult:
     """Run the graph for ``duration`` seconds; record to ``out`` if given.
 
@@ -110,6 +111,9 @@ def run_sim(
     compact spec; see :mod:`hubbeam_ros.runtime.transport`) runs the graph
     event driven through that model; the summary then has ``transport``: what
     the model did (per topic deliveries, drops, delay percentiles).
+    ``faults``: ``--fault`` specs (:mod:`hubbeam_ros.runtime.faults`); the
+    summary then has ``faults``: what each did. ``max_command_v`` is the
+    largest voltage the amplifier wrote to the plant, always.
     """
     from ..control.closed_loop import summarize
     from ..rig import load_rig
@@ -122,6 +126,16 @@ def run_sim(
     from .transport import load_transport
 
     transport = load_transport(transport)
+    from .embedded import resolve_name
+    from .faults import FaultPlan
+
+    plan = FaultPlan(faults, seed, resolve=lambda name: resolve_name(name, "/hubbeam"))
+    if plan.delays():
+        from .transport import Latency, TopicRule, TransportModel
+
+        rules = tuple(TopicRule(topic, Latency("constant", int(round(ms * 1e6)))) for topic, ms in plan.delays())
+        transport = (TransportModel(rules, (), seed) if transport is None
+                     else TransportModel(rules + tuple(transport.topics), transport.nodes, transport.seed))
     rig = load_rig()
     recorder = None
     if out is not None:
@@ -148,11 +162,20 @@ def run_sim(
             timeline.append((now * 1e-9, v.phase, v.detail))
             phase_now[0] = v.phase
 
-    rt = EmbeddedRuntime(recorder=recorder, profile=profile, transport=transport)
+    max_v = [0.0]
+
+    def on_applied(msg: Any, now: int) -> None:
+        v = abs(float(msg.voltage))
+        if v > max_v[0] or v != v:
+            max_v[0] = v
+
+    rt = EmbeddedRuntime(recorder=recorder, profile=profile, transport=transport, faults=plan)
     try:
         build_graph(rt, ov)
+        plan.check_graph(rt.topics, [n.name for n in graph_nodes(simulated=True)])
         rt.tap("plant/truth", on_truth)
         rt.tap("pointing/status", on_status)
+        rt.tap("amplifier/applied", on_applied)
         end_ns = int(round(duration * 1e9))
         cb = (lambda now: progress(now * 1e-9, duration)) if progress else None
         c0 = time.process_time()
@@ -186,7 +209,10 @@ def run_sim(
         "cpu_s": round(cpu, 3),
         "realtime_ratio": round(duration / cpu, 2) if cpu > 0 else None,
         "messages": rt.published,
+        "max_command_v": max_v[0],
     })
+    if plan:
+        summary["faults"] = plan.summary()
     if transport is not None:
         summary["transport"] = rt.transport_summary()
     return SimResult(summary, t, spot, phases, timeline, cpu, rt.stats() if profile else {}, str(out) if out else None)
