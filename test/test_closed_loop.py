@@ -70,11 +70,10 @@ def test_full_slew_with_the_fine_stage_and_a_bumpless_handover(rig, coarse):
     assert abs(res.stats["spot_at_handover"]) < 2e-3
     assert res.phase[-1] in ("fine", "hold")
     assert np.max(np.abs(res.voltage)) <= rig.v_max
-    if factory is not ZeroFine:
-        assert res.stats["fine_stage"] == factory.__name__
-        # the fine stage then pulls the spot in: after 8 s within 1 mm (it takes
-        # over at a few tenths of a mm and its micro-steps only go inward)
-        assert abs(res.true_spot[-1]) < 1e-3
+    assert factory is not ZeroFine and res.stats["fine_stage"] == "FineController"  # never a placeholder
+    # the fine stage then pulls the spot in: after 8 s within 1 mm (it takes
+    # over at a few tenths of a mm and its micro-steps only go inward)
+    assert abs(res.true_spot[-1]) < 1e-3
 
 
 def test_same_seed_same_run_other_seed_other_noise(rig, coarse):

@@ -100,14 +100,15 @@ def summarize(t: Sequence[float], true_spot: Sequence[float], phases: Sequence[s
 
 
 # ---------------------------------------------------------------------------------
-# the fine stage: the real one when it exists, else a placeholder
+# a run without a fine stage (coarse-only studies); never a fallback
 # ---------------------------------------------------------------------------------
 class ZeroFine:
-    """Placeholder fine stage: outputs 0 V always (used when no fine controller is available).
+    """A fine stage that outputs 0 V always: for coarse-only runs, asked for by name (``fine_factory=ZeroFine``).
 
     It has the fine controller's surface (``start``, ``step``, ``stop``,
-    ``track``, ``mode``, ``target_x``) so the runner and the supervisor can be
-    exercised before, or without, :mod:`hubbeam_ros.control.fine`.
+    ``track``, ``mode``, ``target_x``). The runner never substitutes it for
+    the real fine stage: if :mod:`hubbeam_ros.control.fine` fails to import,
+    the run fails with that error.
     """
 
     def __init__(self, rig: Rig | None = None, params: Mapping[str, Any] | None = None) -> None:
@@ -132,11 +133,9 @@ class ZeroFine:
 
 
 def default_fine_factory() -> Callable[[Rig, Mapping[str, Any] | None], Any]:
-    """``hubbeam_ros.control.fine.FineController`` if it imports, else :class:`ZeroFine`."""
-    try:
-        from .fine import FineController  # noqa: PLC0415 - optional at import time
-    except ImportError:
-        return ZeroFine
+    """:class:`hubbeam_ros.control.fine.FineController` (an import error propagates: no placeholder)."""
+    from .fine import FineController  # noqa: PLC0415 - imported when a run needs it
+
     return FineController
 
 
@@ -224,8 +223,8 @@ def run_closed_loop(
         Hub angle at rest at ``t = 0``, rad.
     fine_factory : callable, optional
         ``fine_factory(rig, params)`` returns the fine stage. Default:
-        :func:`default_fine_factory` (the fine controller when it exists, else
-        :class:`ZeroFine`, which outputs 0 V).
+        :func:`default_fine_factory`, the fine controller (``ZeroFine`` only
+        when asked for: a coarse-only run).
     coarse_params, supervisor_params, fine_params : mapping, optional
         Overrides of the nodes' parameter files.
     record : bool

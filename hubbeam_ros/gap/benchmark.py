@@ -186,23 +186,13 @@ def excitation(kind: str, seed: int, duration: float = 30.0, dt: float = 1e-3) -
 
 
 def _closed_loop(plant, rig, seed: int, duration: float):
-    """A closed-loop slew through the control layer's run_closed_loop, if it exists and fits."""
-    try:
-        from ..control.closed_loop import run_closed_loop  # type: ignore[import-not-found]
-    except Exception:  # noqa: BLE001 - not built yet
-        return None
-    try:
-        res = run_closed_loop(plant, rig, seed=seed, duration=duration, initial_angle=0.05)
-    except Exception as e:  # noqa: BLE001 - report and fall back
-        print(f"gap-benchmark: run_closed_loop failed ({e}); using open-loop sweeps", file=sys.stderr)
-        return None
-    get = (lambda k: res[k]) if isinstance(res, dict) else (lambda k: getattr(res, k))
-    try:
-        volt = np.asarray(get("voltage"), dtype=float)
-        outs = {k: np.asarray(get(k), dtype=float) for k in ("hub_angle", "strain_a", "strain_b", "spot_x")}
-    except Exception:  # noqa: BLE001 - unknown result shape
-        print("gap-benchmark: run_closed_loop result lacks voltage/hub_angle/strain/spot arrays; using sweeps", file=sys.stderr)
-        return None
+    """A closed-loop slew through the control layer's :func:`run_closed_loop` (its errors propagate: a
+    closed-loop bag that cannot be made is a failed case, never a silent switch to open-loop sweeps)."""
+    from ..control.closed_loop import run_closed_loop
+
+    res = run_closed_loop(plant, rig, seed=seed, duration=duration, initial_angle=0.05)
+    volt = np.asarray(res.voltage, dtype=float)
+    outs = {k: np.asarray(getattr(res, k), dtype=float) for k in ("hub_angle", "strain_a", "strain_b", "spot_x")}
     return volt, outs
 
 
@@ -216,11 +206,9 @@ def make_case_bags(label: str, seed: int, out: Path, duration: float = 30.0, sto
     for role, kind in (("fit", "pulses"), ("val1", "steps"), ("val2", "closed_loop")):
         plant = standin_from_settings(rig_true, settings)
         rng = np.random.default_rng([int(seed), {'fit': 11, 'val1': 12, 'val2': 13}[role]])
-        cl = _closed_loop(plant, rig_true, seed, duration) if kind == "closed_loop" else None
-        if cl is not None:
-            volt, outs = cl
+        if kind == "closed_loop":
+            volt, outs = _closed_loop(plant, rig_true, seed, duration)
         else:
-            kind = "sweeps" if kind == "closed_loop" else kind
             volt, th0 = excitation(kind, seed, duration)
             plant = standin_from_settings(rig_true, settings)
             outs = simulate(plant, volt, rig_true.dt, hub_angle=th0)
