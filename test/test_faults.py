@@ -117,3 +117,21 @@ def test_a_killed_coarse_controller_is_braked_out_then_faults_at_rest(runs):
     s = runs["kill:coarse_controller:1"]
     assert _phases(s)[1:] == ["brake", "fault"]
     assert "coarse stage fell silent" in s["phase_timeline"][-1]["detail"]
+
+
+def test_imperfect_standin_draws_each_set_within_its_stated_range():
+    """bench/robust_sweep.py's plant: seed % 6 picks the set (alone, then in pairs); magnitudes inside
+    the ranges issue 8 states (dead band up to 0.5 V, delay up to 12 ms, motor gain +/-35 %)."""
+    from hubbeam_ros.rig.standin import IMPERFECTION_SETS, IMPERFECTIONS, draw_imperfections, make_imperfect_standin
+
+    seen = set()
+    for seed in range(60):
+        eff = draw_imperfections(seed)
+        assert tuple(eff) == IMPERFECTION_SETS[seed % 6]
+        for k, v in eff.items():
+            lo, hi = IMPERFECTIONS[k]
+            assert lo <= v <= hi
+        seen.add(tuple(eff))
+    assert len(seen) == 6 and IMPERFECTIONS["deadzone"][1] == 0.5 and IMPERFECTIONS["input_delay"][1] == 0.012
+    p = make_imperfect_standin(RIG.to_dict(), 3)
+    assert p.effects["deadzone"] == draw_imperfections(3)["deadzone"]

@@ -25,7 +25,15 @@ from .model import HubBeamModel
 from .params import Rig, load_rig
 from .plant import HubBeamPlant
 
-__all__ = ["make_standin", "make_no_stiction_standin", "draw_friction", "standin_from_settings"]
+__all__ = ["make_standin", "make_no_stiction_standin", "make_imperfect_standin", "draw_friction", "draw_imperfections",
+           "standin_from_settings", "IMPERFECTIONS"]
+
+#: The imperfect rigs of issue 8 the fine stage must hold on, with the ranges a lab's rig may show:
+#: an amplifier dead band (V), an input delay (s), the motor's gain off by a factor.
+IMPERFECTIONS = {"deadzone": (0.05, 0.5), "input_delay": (0.001, 0.012), "motor_gain": (0.65, 1.35)}
+#: alone and two at a time, in this order by seed (seed % 6)
+IMPERFECTION_SETS = (("deadzone",), ("input_delay",), ("motor_gain",), ("deadzone", "input_delay"),
+                     ("deadzone", "motor_gain"), ("input_delay", "motor_gain"))
 
 
 def draw_friction(rig: Rig, seed: int) -> dict[str, float]:
@@ -72,6 +80,19 @@ def make_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:
     """The default plant factory: hysteretic stiction drawn from ``seed``."""
     r = rig if isinstance(rig, Rig) else load_rig(rig)
     return standin_from_settings(r, {"friction": draw_friction(r, seed)})
+
+
+def draw_imperfections(seed: int) -> dict[str, float]:
+    """Plant effects for ``seed``: the set ``IMPERFECTION_SETS[seed % 6]``, each magnitude uniform in its range."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x1A9E7F]))
+    return {k: float(rng.uniform(*IMPERFECTIONS[k])) for k in IMPERFECTION_SETS[int(seed) % len(IMPERFECTION_SETS)]}
+
+
+def make_imperfect_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:
+    """A plug-in plant for rehearsing imperfect rigs: :func:`make_standin`'s friction for ``seed`` plus the
+    imperfections :func:`draw_imperfections` draws for it (a dead band, an input delay, a motor gain off)."""
+    r = rig if isinstance(rig, Rig) else load_rig(rig)
+    return standin_from_settings(r, {"friction": draw_friction(r, seed), "effects": draw_imperfections(seed)})
 
 
 def make_no_stiction_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:
