@@ -470,15 +470,7 @@ class CoarseController:
             # (the input vectors padded to the augmented state: one fused update, no slice copies)
             self._xa = d.Aa @ self._xa + self._Bva * self._v_prev - self._Bta * self._tau_model
         self._u_applied = None
-        xa = self._xa
-        c0, c1 = (d.Ca @ xa).tolist()
-        e0, e1 = y0 - c0, y1 - c1
-        # the encoder reading says only that the hub lies within its count: no correction
-        # while the estimate is inside that band (a quantised measurement, not a noisy one)
-        e0 = e0 - max(-self._enc_band, min(self._enc_band, e0))
-        self._xa = xa + self._Mk0 * e0 + self._Mk1 * e1
-        self._t = float(t)
-        self._strain_env = max(abs(y1), self._strain_env * self._env_decay)
+        self._measure(t, y0, y1)
         if not self._active:
             self._tau_model = 0.0
             self._veq_prev = 0.0
@@ -506,6 +498,19 @@ class CoarseController:
         self._u_cmd = u
         return u
 
+    def _measure(self, t: float, y0: float, y1: float) -> None:
+        """The Kalman filter's measurement update (encoder angle ``y0``, mean strain ``y1``) and the strain envelope."""
+        d = self.d
+        xa = self._xa
+        c0, c1 = (d.Ca @ xa).tolist()
+        e0, e1 = y0 - c0, y1 - c1
+        # the encoder reading says only that the hub lies within its count: no correction
+        # while the estimate is inside that band (a quantised measurement, not a noisy one)
+        e0 = e0 - max(-self._enc_band, min(self._enc_band, e0))
+        self._xa = xa + self._Mk0 * e0 + self._Mk1 * e1
+        self._t = float(t)
+        self._strain_env = max(abs(y1), self._strain_env * self._env_decay)
+
     def _step_latency(self, t: float, y0: float, y1: float) -> float:
         """:meth:`step` for a loop latency of ``L`` samples: the command of sample k acts L samples later.
 
@@ -529,13 +534,7 @@ class CoarseController:
                 v, tau = self._acting(i - L)
                 self._xa = d.Aa @ self._xa + self._Bva * v - self._Bta * tau
         self._k_last = k_now
-        xa = self._xa
-        c0, c1 = (d.Ca @ xa).tolist()
-        e0, e1 = y0 - c0, y1 - c1
-        e0 = e0 - max(-self._enc_band, min(self._enc_band, e0))
-        self._xa = xa + self._Mk0 * e0 + self._Mk1 * e1
-        self._t = float(t)
-        self._strain_env = max(abs(y1), self._strain_env * self._env_decay)
+        self._measure(t, y0, y1)
         for old in [i for i in self._tracked if i < k_now - 2 * L - 2]:
             del self._tracked[old]
         if not self._active:
