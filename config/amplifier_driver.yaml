@@ -11,3 +11,4 @@
     slew_limit: 0.0        # V/s, 0: none (the fine stage's micro-step pulses need full steps)
     diagnostics_period: 1.0
     rig_file: ""
+    motor_publishers: supervisor   # only these nodes' motor/cmd reaches the DAC (others refused and reported)

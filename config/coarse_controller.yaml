@@ -32,3 +32,5 @@
     settle_strain_tol: 5.0e-6     # strain
     # timing
     loop_latency: 0.0             # s, sample to motor (whole samples); 0: the command acts over its own sample's period
+    # node wiring (hubbeam_ros/nodes/_stage.py)
+    wait_for_applied: false     # lock-step only (sim.launch.py layout:=lockstep sets it): wait for sample k's applied command before k+1

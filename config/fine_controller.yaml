@@ -58,3 +58,5 @@
     runaway_counts: 30            # encoder counts
     lost_time: 0.05               # s
     recover_time: 0.5             # s
+    # node wiring (hubbeam_ros/nodes/_stage.py)
+    wait_for_applied: false     # lock-step only (sim.launch.py layout:=lockstep sets it): wait for sample k's applied command before k+1

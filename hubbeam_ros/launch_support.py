@@ -49,6 +49,9 @@ def sim_overrides(seed: int, initial_angle: float, plant: str, lockstep: bool = 
         "strain_driver": {"seed": int(seed)},
         "psd_driver": {"seed": int(seed)},
     }
+    if lockstep:  # the stages take each sample's applied command before the next sample, whatever the arrival order
+        o["coarse_controller"] = {"wait_for_applied": True}
+        o["fine_controller"] = {"wait_for_applied": True}
     return o
 
 

@@ -29,9 +29,10 @@ def sensors_graph(recorder=None, **plant):
 
 
 class Pulser(NodeComponent):
-    """A test-only command source: one pulse, then nothing (the supervisor's role in the real graph)."""
+    """A test-only command source: one pulse, then nothing (the supervisor's role in the real graph,
+    and its name: the amplifier applies only the supervisor's motor/cmd)."""
 
-    node_name = "pulser"
+    node_name = "supervisor"
     publishes = (Port("motor/cmd", MOTOR_COMMAND),)
 
     @property

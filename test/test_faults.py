@@ -135,3 +135,15 @@ def test_imperfect_standin_draws_each_set_within_its_stated_range():
     assert len(seen) == 6 and IMPERFECTIONS["deadzone"][1] == 0.5 and IMPERFECTIONS["input_delay"][1] == 0.012
     p = make_imperfect_standin(RIG.to_dict(), 3)
     assert p.effects["deadzone"] == draw_imperfections(3)["deadzone"]
+
+
+def test_an_intruder_on_motor_cmd_is_refused_and_the_hold_is_unchanged():
+    """A second publisher on motor/cmd sends +5 V at every sample for 1 s in hold: the amplifier refuses
+    all of it and names it, the stages do not take it for the applied command, and the run is the
+    run without the intruder to the last bit of its figures."""
+    base = _run("nan:psd:100:101", duration=20.0)  # a fault that never fires: the same runtime path
+    s = _run("intruder:12:13", duration=20.0)
+    assert s["motor_cmd_refused"] == {"count": 1000, "publishers": ["intruder"]}
+    assert s["max_command_v"] == base["max_command_v"] < 5.0
+    for k in ("in_spec_at", "hold_rms_m", "hold_max_m", "final_phase"):
+        assert s[k] == base[k], k

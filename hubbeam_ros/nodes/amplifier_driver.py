@@ -21,6 +21,16 @@ at once and counted (``late``); a sample whose command never comes holds
 the previous one. ``playout_latency: 0`` (the default; the ``rig`` layout,
 where the path is one process) writes each command as it arrives.
 
+**Who may move the motor.** Only the nodes named in ``motor_publishers``
+(the supervisor) may: a ``motor/cmd`` from any other publisher is refused
+(not written, not counted as a command), counted (``refused_publisher``)
+and named on ``/diagnostics``, where the runtime identifies the publisher:
+the embedded runtime always (in ``rig_host`` a command that comes over DDS
+from another process is such a publisher, ``<dds>``; a replayed recording,
+``<bag>``, is accepted). Under plain rclpy the publisher is not identified
+here; there the middleware's security (SROS2 permissions) has to keep
+other nodes off the topic.
+
 What it writes is published on ``amplifier/applied`` (MotorCommand, stamped
 with the command's sample stamp; the watchdog's 0 V with the node clock), so
 a bag records what really reached the amplifier.
@@ -55,6 +65,8 @@ PARAMS = (
     ParamSpec("slew_limit", "float", "largest change of the written voltage per second (0: none)", 0.0, 1e7, unit="V/s"),
     ParamSpec("diagnostics_period", "float", "period of the amplifier's /diagnostics", 0.01, 60.0, unit="s"),
     ParamSpec("rig_file", "str", "rig YAML; empty for the package's config/rig.yaml", read_only=True),
+    ParamSpec("motor_publishers", "str", "comma-separated nodes whose motor/cmd is applied; any other publisher is "
+              "refused where the runtime identifies it", read_only=True),
 )
 
 
@@ -67,6 +79,7 @@ class AmplifierDriver(NodeComponent):
     )
     parameters = PARAMS
     period_param = "watchdog_period"
+    publisher_aware = ("motor/cmd",)
 
     def __init__(self, overrides: Mapping[str, Any] | None = None) -> None:
         super().__init__(overrides)
@@ -93,6 +106,9 @@ class AmplifierDriver(NodeComponent):
         self._tick_early = 0
         self.late = 0
         self.superseded = 0
+        self.allowed = {n.strip() for n in self.params["motor_publishers"].split(",") if n.strip()} | {"<bag>"}  # replay
+        self.refused_publisher = 0
+        self.intruders: set[str] = set()
 
     def validate(self, params: Mapping[str, Any]) -> None:
         if params["playout_latency"] > 0:
@@ -114,6 +130,13 @@ class AmplifierDriver(NodeComponent):
         if self.hw is not None:
             self.hw.write(v)
         return [("amplifier/applied", M.motor_command(stamp, v))]
+
+    def on_message_from(self, topic: str, msg: Any, now: int, publisher: str) -> Publish:
+        if publisher not in self.allowed:
+            self.refused_publisher += 1
+            self.intruders.add(publisher)
+            return []
+        return self.on_message(topic, msg, now)
 
     def on_message(self, topic: str, msg: Any, now: int) -> Publish:
         c = M.motor_command_values(msg)
@@ -189,12 +212,13 @@ class AmplifierDriver(NodeComponent):
         if self.last_diag is None or now - self.last_diag >= self.params["diagnostics_period"] * 1e9 - 1:
             self.last_diag = now
             age = (now - self.last_rx) * 1e-9 if self.last_rx is not None else math.inf
-            level = "error" if self.timed_out else "ok"
+            level = "error" if self.timed_out else ("warn" if self.refused_publisher else "ok")
             text = (f"no command for {age:.3f} s (deadline {self.params['command_deadline']:g} s): 0 V"
                     if self.timed_out else ("waiting for the first command" if self.last_rx is None else "applying"))
             vals = {"voltage": f"{self.v:.4f}", "commands": self.commands, "limited": self.limited,
                     "refused_non_finite": self.refused, "deadline_trips": self.deadline_trips,
                     "playout_latency_s": self.params["playout_latency"], "late": self.late, "superseded": self.superseded,
+                    "refused_publisher": self.refused_publisher, "intruders": ",".join(sorted(self.intruders)),
                     "sink": self.params["sink"], **self.ages.summary("sample_to_amplifier")}
             out.append(("/diagnostics", M.diagnostic_array(now, [("hubbeam: amplifier", level, text, vals, "hubbeam")])))
         return out

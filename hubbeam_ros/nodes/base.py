@@ -237,6 +237,11 @@ def rig_for(params: Mapping[str, Any]):
 
 _RIGS: dict[str, Any] = {}
 
+#: The contract's only publisher of ``motor/cmd`` (shared/contract/INTERFACES.md); a replayed recording
+#: (``<bag>``) carries its commands. The stages track only these; the amplifier applies only its
+#: ``motor_publishers`` (config/amplifier_driver.yaml).
+MOTOR_CMD_SOURCES = frozenset({"supervisor", "<bag>"})
+
 #: What a callback returns: ``(topic, message)`` pairs to publish, in order.
 Publish = list[tuple[str, Any]]
 
@@ -270,6 +275,9 @@ class NodeComponent:
     parameters: tuple[ParamSpec, ...] = ()
     services: tuple[ServicePort, ...] = ()
     period_param: str | None = None
+    #: subscribed topics for which the component is told who published each message
+    #: (:meth:`on_message_from`), where the runtime knows it (the embedded runtime always)
+    publisher_aware: tuple[str, ...] = ()
 
     def __init__(self, overrides: Mapping[str, Any] | None = None) -> None:
         """Start from the node's parameter file ``config/<node_name>.yaml``, then apply ``overrides``."""
@@ -326,6 +334,10 @@ class NodeComponent:
 
     def on_timer(self, now: int) -> Publish:
         return []
+
+    def on_message_from(self, topic: str, msg: Any, now: int, publisher: str) -> Publish:
+        """A message on a :attr:`publisher_aware` topic, with the publishing node's name."""
+        return self.on_message(topic, msg, now)
 
     def on_parameters(self, changed: Mapping[str, Any]) -> None:
         pass

@@ -13,7 +13,7 @@ from typing import Any, Mapping
 
 from ..control.coarse import PARAMS, CoarseController
 from .messages import JOINT_STATE, STAGE_COMMAND, STRAIN_GAUGES, joint_state_values, strain_gauges_values
-from ._stage import STAGE_PORTS, StageNode
+from ._stage import STAGE_NODE_PARAMS, STAGE_PORTS, StageNode
 from .base import Port, QOS_RELIABLE, QOS_SENSOR
 
 
@@ -23,7 +23,7 @@ class CoarseControllerNode(StageNode):
     sensors = ("encoder", "strain")
     subscribes = (Port("encoder", JOINT_STATE, QOS_SENSOR), Port("strain", STRAIN_GAUGES, QOS_SENSOR)) + STAGE_PORTS
     publishes = (Port("coarse/cmd", STAGE_COMMAND, QOS_RELIABLE),)
-    parameters = PARAMS
+    parameters = PARAMS + STAGE_NODE_PARAMS
 
     def make_controller(self, params: Mapping[str, Any]) -> CoarseController:
         return CoarseController(self.rig, params)

@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 from ..control.fine import PARAMS, FineController
 from .messages import JOINT_STATE, PSD_SPOT, STAGE_COMMAND, joint_state_values, psd_spot_values
-from ._stage import STAGE_PORTS, StageNode
+from ._stage import STAGE_NODE_PARAMS, STAGE_PORTS, StageNode
 from .base import Port, QOS_RELIABLE, QOS_SENSOR
 
 
@@ -24,7 +24,7 @@ class FineControllerNode(StageNode):
     sensors = ("psd", "encoder")
     subscribes = (Port("psd", PSD_SPOT, QOS_SENSOR), Port("encoder", JOINT_STATE, QOS_SENSOR)) + STAGE_PORTS
     publishes = (Port("fine/cmd", STAGE_COMMAND, QOS_RELIABLE),)
-    parameters = PARAMS
+    parameters = PARAMS + STAGE_NODE_PARAMS
 
     def make_controller(self, params: Mapping[str, Any]) -> FineController:
         return FineController(self.rig, params)

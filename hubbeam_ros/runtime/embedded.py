@@ -129,7 +129,8 @@ class EmbeddedRuntime:
         self.now = int(start_ns)
         self.profile = profile
         self._nodes: dict[str, _Node] = {}
-        self._subs: dict[str, list[tuple[_Node, Callable[[Any, int], list]]]] = {}
+        #: per topic: (subscriber, handler, publisher-aware); an aware handler takes (msg, now, publisher)
+        self._subs: dict[str, list[tuple[_Node, Callable[..., list], bool]]] = {}
         self._types: dict[str, str] = {}
         self._timers: list[tuple[int, int, str]] = []
         self._periods: dict[str, int] = {}
@@ -170,7 +171,11 @@ class EmbeddedRuntime:
         for p in comp.subscribes:
             full = self.resolve(p.topic)
             self._declare(full, p.msgtype, name)
-            self._subs.setdefault(full, []).append((node, handlers[p.topic]))
+            if p.topic in comp.publisher_aware:
+                h = (lambda m, t, pub, _c=comp, _p=p.topic: _c.on_message_from(_p, m, t, pub))
+                self._subs.setdefault(full, []).append((node, h, True))
+            else:
+                self._subs.setdefault(full, []).append((node, handlers[p.topic], False))
             if self._tr is not None:
                 self._sub_qos.setdefault(full, []).append(p.qos)
         if self._tr is not None:
@@ -238,21 +243,21 @@ class EmbeddedRuntime:
         rec = self.recorder
         prof = self.profile
         while q:
-            full, _, msg = q.popleft()
+            full, src, msg = q.popleft()
             self.published += 1
             if rec is not None:
                 rec.write(full, msg, self.now)
             for fn in self._taps.get(full, ()):
                 fn(msg, self.now)
-            for node, handler in self._subs.get(full, ()):
+            for node, handler, aware in self._subs.get(full, ()):
                 if self._faults is not None and self._faults.killed(node.name, self.now):
                     continue
                 if prof:
                     t0 = time.perf_counter_ns()
-                    out = handler(msg, self.now)
+                    out = handler(msg, self.now, src) if aware else handler(msg, self.now)
                     node.stats.add("message:" + full, time.perf_counter_ns() - t0)
                 else:
-                    out = handler(msg, self.now)
+                    out = handler(msg, self.now, src) if aware else handler(msg, self.now)
                 if out:
                     self._emit(node, out)
 
@@ -285,10 +290,12 @@ class EmbeddedRuntime:
                 next_report += progress_every_ns
         self.now = max(self.now, t_end_ns)
 
-    def inject(self, topic: str, msg: Any, t_ns: int) -> None:
+    def inject(self, topic: str, msg: Any, t_ns: int, publisher: str = "<inject>") -> None:
         """Deliver ``msg`` on ``topic`` at time ``t_ns`` from outside the graph (bag replay).
 
         The clock moves to ``t_ns`` (it never goes back); no timer fires.
+        ``publisher`` is what a publisher-aware subscriber is told (``'<bag>'``
+        for a replayed recording, ``'<dds>'`` for a message from another process).
         """
         t = int(t_ns)
         if self._tr is not None:
@@ -297,7 +304,7 @@ class EmbeddedRuntime:
         if t < self.now:
             raise GraphError(f"inject at {t} ns is before the clock ({self.now} ns): messages must come in time order")
         self.now = t
-        self._queue.append((self.resolve(topic), "<inject>", msg))
+        self._queue.append((self.resolve(topic), publisher, msg))
         self._deliver()
 
     def fire_timer(self, node_name: str, t_ns: int) -> None:
@@ -375,7 +382,7 @@ class EmbeddedRuntime:
                 rec.write(full, msg, now)
             for fn in self._taps.get(full, ()):
                 fn(msg, now)
-            for i, (sub, handler) in enumerate(self._subs.get(full, ())):
+            for i, (sub, handler, aware) in enumerate(self._subs.get(full, ())):
                 key = (full, node.name, i)
                 link = self._links.get(key)
                 if link is None:
@@ -384,7 +391,8 @@ class EmbeddedRuntime:
                 if fate is None:
                     continue
                 t, seq = fate
-                ev = (sub, handler, msg, full, link, seq, now)
+                ev = (sub, (lambda m, t, _h=handler, _src=node.name: _h(m, t, _src)) if aware else handler,
+                      msg, full, link, seq, now)
                 if t == now and link.inflight == 0:
                     self._ready.append(ev)
                 else:

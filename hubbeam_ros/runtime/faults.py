@@ -25,6 +25,9 @@ run's start:
     a knock on the hub at T: an angular impulse of IMPULSE N m s (applied
     as an instantaneous change of the hub's momentum; the 10 ms of a real
     knock are short against the rig's 1.4 Hz and 27 Hz modes).
+``intruder:T0:T1``
+    a second publisher on ``motor/cmd`` (a node ``intruder``) sends +5 V at
+    every sample from T0 to T1; the amplifier driver must refuse it.
 
 TOPIC is a graph topic (``psd``, ``encoder``, ``strain``, ``motor/cmd``,
 ``fine/cmd``, ... relative to the namespace, or absolute). What each fault
@@ -54,7 +57,10 @@ KINDS = {
     "stale": "stale:TOPIC:T0:T1",
     "kill": "kill:NODE:T",
     "kick": "kick:T:IMPULSE",
+    "intruder": "intruder:T0:T1",
 }
+#: what the intruder sends, V
+INTRUDER_VOLTS = 5.0
 
 
 class FaultSpecError(HubbeamError, ValueError):
@@ -111,6 +117,11 @@ def parse_fault(spec: str) -> Fault:
         if not 0.0 <= t0 < t1:
             raise FaultSpecError(f"--fault {spec!r}: needs 0 <= T0 < T1, got T0 {t0:g}, T1 {t1:g}")
         return Fault(spec, kind, parts[1], t0, t1)
+    if kind == "intruder":
+        t0, t1 = _num(parts[1], "T0", spec), _num(parts[2], "T1", spec)
+        if not 0.0 <= t0 < t1:
+            raise FaultSpecError(f"--fault {spec!r}: needs 0 <= T0 < T1, got T0 {t0:g}, T1 {t1:g}")
+        return Fault(spec, kind, "intruder", t0, t1, INTRUDER_VOLTS)
     if kind == "kill":
         t = _num(parts[2], "T", spec)
         if t < 0:
@@ -216,5 +227,40 @@ class FaultPlan:
             out.append(f.value)
         return out
 
+    def intruders(self) -> list["IntruderNode"]:
+        """One :class:`IntruderNode` per ``intruder`` fault, to be added to the graph."""
+        return [IntruderNode(f, self) for f in self.faults if f.kind == "intruder"]
+
     def summary(self) -> list[dict[str, Any]]:
         return [{"spec": f.spec, "kind": f.kind, "events": self.events[f.spec]} for f in self.faults]
+
+
+def _intruder_base():
+    from ..nodes.base import NodeComponent, Port, QOS_RELIABLE
+    from ..nodes.messages import MOTOR_COMMAND
+
+    return NodeComponent, Port("motor/cmd", MOTOR_COMMAND, QOS_RELIABLE)
+
+
+class IntruderNode(_intruder_base()[0]):  # type: ignore[misc]
+    """A node that is not the supervisor publishing on ``motor/cmd`` (fault ``intruder:T0:T1``)."""
+
+    node_name = "intruder"
+    publishes = (_intruder_base()[1],)
+
+    def __init__(self, fault: Fault, plan: FaultPlan) -> None:
+        super().__init__()
+        self.fault, self.plan = fault, plan
+
+    @property
+    def period(self) -> float:
+        return 0.001
+
+    def on_timer(self, now: int) -> list:
+        from ..nodes.messages import motor_command
+
+        t = now * 1e-9
+        if not self.fault.t0 <= t < self.fault.t1:
+            return []
+        self.plan.events[self.fault.spec] += 1
+        return [("motor/cmd", motor_command(now, self.fault.value))]

@@ -89,7 +89,7 @@ def replay(bag: str | Path, node: str, overrides: Mapping[str, Any] | None = Non
         for rec, _, topic, msg in events:
             if writer is not None:
                 writer.write(topic, msg, rec)
-            rt.inject(topic, msg, rec)
+            rt.inject(topic, msg, rec, publisher="<bag>")
     except BaseException:
         if writer is not None:
             writer.abort()

@@ -285,7 +285,7 @@ class _Host:
                 while self.inbox:
                     topic, msg = self.inbox.popleft()
                     self.rt.now = max(self.rt.now, now)
-                    self.rt.inject(topic, msg, self.rt.now)
+                    self.rt.inject(topic, msg, self.rt.now, publisher="<dds>")
                 for n in self.order:
                     if n not in nxt or nxt[n] > rel:
                         continue

@@ -173,6 +173,8 @@ def run_sim(
     try:
         build_graph(rt, ov)
         plan.check_graph(rt.topics, [n.name for n in graph_nodes(simulated=True)])
+        for i, intruder in enumerate(plan.intruders()):
+            rt.add(intruder, f"intruder_{i}" if i else "intruder")
         rt.tap("plant/truth", on_truth)
         rt.tap("pointing/status", on_status)
         rt.tap("amplifier/applied", on_applied)
@@ -213,6 +215,8 @@ def run_sim(
     })
     if plan:
         summary["faults"] = plan.summary()
+        amp = rt.node("amplifier_driver")
+        summary["motor_cmd_refused"] = {"count": amp.refused_publisher, "publishers": sorted(amp.intruders)}
     if transport is not None:
         summary["transport"] = rt.transport_summary()
     return SimResult(summary, t, spot, phases, timeline, cpu, rt.stats() if profile else {}, str(out) if out else None)
