@@ -52,7 +52,7 @@ from typing import Any, Mapping
 from ..parameters import ParameterError, ParamSpec
 from . import messages as M
 from ._hardware import open_hardware
-from .base import AgeStats, NodeComponent, Port, Publish, QOS_RELIABLE, rig_for
+from .base import REPLAYED, AgeStats, NodeComponent, Port, Publish, QOS_RELIABLE, rig_for
 
 PARAMS = (
     ParamSpec("sink", "str", "the DAC: 'topic' (simulation: plant_sim applies amplifier/applied) or "
@@ -106,7 +106,7 @@ class AmplifierDriver(NodeComponent):
         self._tick_early = 0
         self.late = 0
         self.superseded = 0
-        self.allowed = {n.strip() for n in self.params["motor_publishers"].split(",") if n.strip()} | {"<bag>"}  # replay
+        self.allowed = {n.strip() for n in self.params["motor_publishers"].split(",") if n.strip()} | {REPLAYED}
         self.refused_publisher = 0
         self.intruders: set[str] = set()
 

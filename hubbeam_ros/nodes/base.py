@@ -237,10 +237,12 @@ def rig_for(params: Mapping[str, Any]):
 
 _RIGS: dict[str, Any] = {}
 
-#: The contract's only publisher of ``motor/cmd`` (shared/contract/INTERFACES.md); a replayed recording
-#: (``<bag>``) carries its commands. The stages track only these; the amplifier applies only its
-#: ``motor_publishers`` (config/amplifier_driver.yaml).
-MOTOR_CMD_SOURCES = frozenset({"supervisor", "<bag>"})
+#: The publisher a runtime names for a message replayed from a recording (``hubbeam replay``)
+REPLAYED = "<bag>"
+#: The contract's only publisher of ``motor/cmd`` (shared/contract/INTERFACES.md), and a replayed
+#: recording of its commands. The stages track only these; the amplifier applies only its
+#: ``motor_publishers`` (config/amplifier_driver.yaml) and replayed commands.
+MOTOR_CMD_SOURCES = frozenset({"supervisor", REPLAYED})
 
 #: What a callback returns: ``(topic, message)`` pairs to publish, in order.
 Publish = list[tuple[str, Any]]

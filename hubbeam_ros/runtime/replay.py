@@ -24,6 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..nodes.base import REPLAYED
 from ..nodes.graph import GRAPH, component_class
 from .embedded import EmbeddedRuntime, GraphError
 
@@ -89,7 +90,7 @@ def replay(bag: str | Path, node: str, overrides: Mapping[str, Any] | None = Non
         for rec, _, topic, msg in events:
             if writer is not None:
                 writer.write(topic, msg, rec)
-            rt.inject(topic, msg, rec, publisher="<bag>")
+            rt.inject(topic, msg, rec, publisher=REPLAYED)
     except BaseException:
         if writer is not None:
             writer.abort()
