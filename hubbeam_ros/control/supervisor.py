@@ -211,7 +211,9 @@ class Supervisor:
         #: times the pointing resumed by itself after a brake (see loop_recoveries)
         self.recoveries = 0
         self.loop_rate = float("nan")
-        self._brake_cause = "loop"  # why the present BRAKE: 'loop' (too few samples) or 'strain' (gauges silent)
+        #: why the present BRAKE: 'loop' (too few samples), 'strain' (gauges silent), 'strain_limit' (beyond
+        #: fault_strain) or 'coarse_silent' (the driving coarse stage's commands stopped)
+        self._brake_cause = "loop"
         #: brakes because the strain gauges fell silent / read beyond fault_strain
         self.strain_brakes = 0
         self.strain_limit_brakes = 0
@@ -582,19 +584,21 @@ class Supervisor:
         for k in self._stage_fresh:
             self._stage_fresh[k] = t
 
-    def _stage_silent(self, t: float, stage: str) -> bool:
-        last = self._stage_fresh[stage]
+    def _too_old(self, t: float, last: float | None) -> bool:
+        """Nothing fresh for more than ``sensor_timeout`` since ``last`` (None: nothing expected yet)."""
         return last is not None and t - last > self.params["sensor_timeout"] + 1e-9
+
+    def _stage_silent(self, t: float, stage: str) -> bool:
+        return self._too_old(t, self._stage_fresh[stage])
 
     def _silent(self, t: float) -> dict[str, float]:
         """Inputs with no fresh sample for more than ``sensor_timeout``: name -> seconds since the last."""
-        lim = self.params["sensor_timeout"] + 1e-9
-        return {name: t - last for name, last in self._fresh.items() if last is not None and t - last > lim}
+        return {name: t - last for name, last in self._fresh.items() if self._too_old(t, last)}
 
     def _fault_check(self, t, hub_angle, strain_a, strain_b, coarse_cmd, fine_cmd) -> str:
         p = self.params
         last = self._fresh["encoder"]
-        if last is not None and t - last > p["sensor_timeout"] + 1e-9:
+        if self._too_old(t, last):
             return f"sensor timeout: no encoder sample for {t - last:.3f} s"
         if hub_angle is not None and abs(float(hub_angle)) > p["fault_hub_travel"]:
             return f"hub angle {float(hub_angle):.4f} rad beyond the travel limit {p['fault_hub_travel']:g} rad"
