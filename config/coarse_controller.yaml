@@ -31,6 +31,8 @@
     settle_angle_tol: 2.0e-4      # rad
     settle_strain_tol: 5.0e-6     # strain
     # timing
-    loop_latency: 0.0             # s, sample to motor (whole samples); 0: the command acts over its own sample's period
+    loop_latency: 0.006           # s, sample to motor designed for (whole samples): a lab rig's amplifier and motor lag
+                                  # 1-12 ms (issue 8); designed for 6 ms the stage holds across 0-12 ms (bench/robust_sweep.py),
+                                  # designed for 0 it goes unstable beyond ~10 ms
     # node wiring (hubbeam_ros/nodes/_stage.py)
     wait_for_applied: false     # lock-step only (sim.launch.py layout:=lockstep sets it): wait for sample k's applied command before k+1

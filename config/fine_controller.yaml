@@ -10,9 +10,12 @@
     dac_noise_shaping: true       # first-order error feedback onto DAC levels
     # probe (right after hand-over)
     handover_ramp: 0.02           # s, from the applied command to the new controller's (probe: to 0)
-    probe_quiet: 0.1              # s, zero command before the probe step
-    probe_periods: 0.6            # probe step length, stuck-beam 1 Hz periods
-    probe_voltage: 0.05           # V, probe step (a fifth of the Coulomb level)
+    probe_quiet: 0.6              # s, zero command: the reference rest window before the staircase
+    probe_periods: 0.6            # probe level length, stuck-beam 1 Hz periods
+    probe_voltage: 0.05           # V, probe staircase step (a fifth of the Coulomb level)
+    probe_response_min: 2.0e-6    # m, a level's rest change that counts as a response (fit noise ~0.3 um)
+    probe_voltage_max: 1.0        # V, no response up to here: fall back (an amplifier dead band beyond it)
+    deadzone_margin: 0.03         # V, compensate the identified dead band less this (probe bias ~+0.02 V; over-compensation is a relay)
     probe_free_threshold: 6.0e-3  # m, spot excursion from the probe's start that marks a free hub (the encoder usually tells first)
     stiffness_limits: [0.25, 4.0] # identified k_p clipped to these times the datasheet range
     # rest measurement
@@ -54,7 +57,7 @@
                                   # faster ones left |L| > 1 at 3-5 Hz and relied on the 6.9 Hz mode's phase
     free_volt_limit: 2.0          # V
     # fall-back
-    slip_counts: 2                # encoder counts
+    slip_counts: 2                # encoder counts: a stuck hub moved (hold, probe, rest windows)
     runaway_counts: 30            # encoder counts
     lost_time: 0.05               # s
     recover_time: 0.5             # s

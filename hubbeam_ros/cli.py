@@ -230,7 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(hubbeam_ros/runtime/faults.py); what each did goes in the JSON under 'faults'")
     s.add_argument("--loop-latency", type=float, default=0.0, metavar="S",
                    help="the loop's latency designed in, s (with --transport: the amplifier writes sample t_k's command "
-                        "at t_k + S and the coarse stage is designed for S; default 0: none)")
+                        "at t_k + S and the coarse stage is designed for S; default 0: commands written as they arrive, "
+                        "the coarse stage's configured loop_latency)")
     s.set_defaults(func=_cmd_sim)
 
     r = sub.add_parser("replay", help="feed a bag's recorded inputs through a node with other parameters (offline tuning)")

@@ -61,8 +61,10 @@ def loop_timing_overrides(loop_latency: float) -> dict:
     For a graph whose 1 kHz path crosses processes over DDS: the amplifier
     writes the command of sample t_k at t_k + ``loop_latency`` (its watchdog
     then ticks every sample) and the coarse stage is designed for it. 0: each
-    command written as it arrives, designs without latency (the ``rig`` layout,
-    one process, and ``hubbeam sim`` without a transport model).
+    command written as it arrives (the ``rig`` layout, one process, and
+    ``hubbeam sim`` without a transport model), the coarse stage designed for
+    its configured ``loop_latency`` (config/coarse_controller.yaml: the rig's
+    own amplifier and motor lag).
     """
     if not (0.0 <= loop_latency <= 0.05):
         raise ValueError(f"loop_latency {loop_latency!r} s must lie in [0, 0.05]")

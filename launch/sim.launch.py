@@ -23,6 +23,8 @@ Process layouts (hubbeam_ros.launch_support.LAYOUTS):
 layout whose 1 kHz path crosses processes (``nodes``): the amplifier writes
 the command of sample t_k at t_k + loop_latency and the coarse stage is
 designed for it (:func:`hubbeam_ros.launch_support.loop_timing_overrides`).
+0: commands written as they arrive, the coarse stage designed for its
+configured ``loop_latency`` (the rig's own lag).
 
 Every node reads its parameter file from share/hubbeam_ros/config/; the run's
 settings (seed, initial angle, plant, layout) go to their nodes only, through

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hubbeam_ros.control import fine as fine_mod
 from hubbeam_ros.control.closed_loop import ZeroFine, default_fine_factory, run_closed_loop, summarize
 from hubbeam_ros.control.coarse import CoarseController
 from hubbeam_ros.rig import load_rig, make_no_stiction_standin, make_standin
@@ -61,10 +62,13 @@ def test_full_slew_with_the_fine_stage_and_a_bumpless_handover(rig, coarse):
     ho = res.stats["handover_at"]
     assert ho is not None and ho < 6.0
     k = int(round(ho / rig.dt))
-    # bumpless: from the transition sample on, the command moves by at most 3 DAC levels
-    # per sample over the next 20 ms (the fine stage starts from the applied command)
-    assert np.max(np.abs(np.diff(res.voltage[k : k + 20]))) <= 3 * rig.dac_lsb + 1e-12
-    assert res.voltage[k] == res.voltage[k - 1]  # the transition sample holds the command
+    # bumpless: the transition sample holds the command, and the fine stage starts from the
+    # applied command and ramps it to its own over handover_ramp: per sample no more than
+    # that ramp's slope plus two DAC levels (its noise shaping), never a jump
+    assert res.voltage[k] == res.voltage[k - 1]
+    ramp = fine_mod._params(None)["handover_ramp"]
+    slope = abs(res.voltage[k]) * rig.dt / ramp
+    assert np.max(np.abs(np.diff(res.voltage[k : k + 20]))) <= slope + 2 * rig.dac_lsb + 1e-12
     assert res.stats["command_at_handover"] == res.voltage[k]
     # the true spot at the hand-over: well inside the PSD range (coarse: ~ one encoder count)
     assert abs(res.stats["spot_at_handover"]) < 2e-3

@@ -99,8 +99,11 @@ def test_a_stale_encoder_is_a_fault_at_zero_volts(runs):
 
 
 def test_a_blocked_psd_is_a_lost_spot_and_is_recaptured(runs):
+    # lost spot -> coarse re-capture -> fine; then fine and hold only (the fine stage may leave a
+    # first hold while it settles), never a brake or a fault, holding at the end
     s = runs["block:psd:12:13"]
-    assert _phases(s)[3:] == ["coarse", "fine", "hold"] and s["final_phase"] == "hold"
+    ph = _phases(s)
+    assert ph[3:6] == ["coarse", "fine", "hold"] and set(ph[6:]) <= {"fine", "hold"} and s["final_phase"] == "hold"
     assert s["hold_max_m"] <= RIG.fine_bound
 
 

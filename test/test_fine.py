@@ -78,8 +78,9 @@ def runs(spring_ctrl) -> dict:
     """Hand-over runs shared by several tests (the expensive part, done once)."""
     out = {}
     # 5 mm (soft) and 3 mm (stiff) off target at rest; the stiff one with its hub kicked just before
-    out["soft"] = run_fine(standin_from_settings(RIG, {"friction": SOFT}), spring_ctrl, 5e-3 / RIG.D, 11.0, seed=1)
-    out["stiff"] = run_fine(standin_from_settings(RIG, {"friction": STIFF}), spring_ctrl, -3e-3 / RIG.D, 11.0, seed=2, kick=1.0)
+    # (12 s: the probe staircase, a quiet window and two levels, takes about 2.4 s)
+    out["soft"] = run_fine(standin_from_settings(RIG, {"friction": SOFT}), spring_ctrl, 5e-3 / RIG.D, 12.0, seed=1)
+    out["stiff"] = run_fine(standin_from_settings(RIG, {"friction": STIFF}), spring_ctrl, -3e-3 / RIG.D, 12.0, seed=2, kick=1.0)
     out["free"] = run_fine(make_no_stiction_standin(RIG, 0), spring_ctrl, 4e-3 / RIG.D, 8.0, seed=3)
     return out
 
@@ -272,6 +273,30 @@ def test_probe_finds_a_stuck_hub_and_its_spring(runs, case, fr):
     st = runs[case]["status"]
     assert st["stuck"] is True and st["mode"] == "hold"
     assert st["k_identified"] == pytest.approx(k_of(fr), rel=0.3)
+
+
+def test_probe_sees_no_dead_band_where_there_is_none(runs):
+    # on the dead-band-free rigs the staircase's own bias (the LuGre spring softens under load,
+    # ~0.02 V) stays below the margin: nothing is compensated
+    for case in ("soft", "stiff"):
+        assert runs[case]["status"]["deadzone_identified"] == 0.0
+
+
+@pytest.mark.parametrize("case, fr", [("soft", SOFT), ("stiff", STIFF)])
+def test_probe_finds_an_amplifier_dead_band_and_the_stage_holds_through_it(case, fr):
+    # issue 8: a 0.4 V amplifier dead band is wider than the hold's whole command range
+    # (0.2 V), and left the fine stage hunting ~2 mm off. The probe staircase (levels 50 mV
+    # apart) finds it from the levels that moved nothing, to within one level; compensated
+    # (less deadzone_margin), the stage reaches 50 um and holds inside half of it (soft spring:
+    # 19 um at most over the last 2 s, the hold's integral still closing a small dead band left)
+    dz = 0.4
+    r = run_fine(standin_from_settings(RIG, {"friction": fr, "effects": {"deadzone": dz}}), FineController(RIG),
+                 4e-3 / RIG.D, 20.0, seed=4)
+    st = r["status"]
+    assert st["stuck"] is True and st["mode"] == "hold", st
+    assert st["deadzone_identified"] + P["deadzone_margin"] == pytest.approx(dz, abs=P["probe_voltage"])
+    assert r["in_spec_at"] is not None and r["in_spec_at"] < 16.0
+    assert np.abs(r["spot"][-2000:]).max() < 25e-6
 
 
 def test_probe_finds_a_free_hub(runs):

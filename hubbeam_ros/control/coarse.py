@@ -603,8 +603,8 @@ class CoarseController:
         u = float(u_applied)
         if math.isfinite(u):
             u = max(-self.rig.v_max, min(self.rig.v_max, u))
-            if self._L and t is not None:
-                self._tracked[int(round(t / self.d.dt))] = u
+            if self._L:  # by sample: of the sample at t, else of the present one (the last step's)
+                self._tracked[int(round(t / self.d.dt)) if t is not None else self._k_last] = u
             else:
                 self._u_applied = u
 

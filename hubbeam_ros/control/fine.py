@@ -136,9 +136,12 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("dac_noise_shaping", "bool", "Shape the command onto DAC levels with first-order error feedback (mean exact below one LSB)"),
     # probe
     ParamSpec("handover_ramp", "float", "Ramp from the applied command at hand-over (or at a change of controller) to the new controller's command (to zero for the probe)", 0.001, 1.0, unit="s"),
-    ParamSpec("probe_quiet", "float", "Quiet interval (zero command) before the probe step", 0.0, 2.0, unit="s"),
-    ParamSpec("probe_voltage", "float", "Probe step size (well below the sliding friction level)", 0.01, 1.0, unit="V"),
-    ParamSpec("probe_periods", "float", "Probe step duration in stuck-beam 1 Hz periods (a whole number cancels the step's ringing at its release)", 0.3, 3.0),
+    ParamSpec("probe_quiet", "float", "Quiet rest window (zero command) before the probe staircase: the reference rest", 0.2, 2.0, unit="s"),
+    ParamSpec("probe_voltage", "float", "Probe staircase step per level (well below the sliding friction level)", 0.01, 1.0, unit="V"),
+    ParamSpec("probe_periods", "float", "Probe level duration in stuck-beam 1 Hz periods", 0.3, 3.0),
+    ParamSpec("probe_response_min", "float", "Rest change a probe level must make to count as a response (the staircase stops after two)", 1e-7, 1e-3, unit="m"),
+    ParamSpec("probe_voltage_max", "float", "Highest probe level: no response up to it falls back (a dead band beyond it)", 0.05, 2.0, unit="V"),
+    ParamSpec("deadzone_margin", "float", "The dead band compensated is the identified one less this (the probe's hysteresis over-estimates it; an over-compensation is a relay)", 0.0, 0.5, unit="V"),
     ParamSpec("probe_free_threshold", "float", "Spot excursion from the probe's start that marks a free hub (a back-up: the encoder usually tells first)", 1e-4, 2e-2, unit="m"),
     ParamSpec("stiffness_limits", "float_array", "Identified stiffness clipped to [lo, hi] times the datasheet range", 0.01, 100.0),
     # rest measurement
@@ -179,7 +182,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("free_input_noise", "float", "Free Kalman filter: input (voltage) process noise RMS per sample", 1e-7, 1.0, unit="V"),
     ParamSpec("free_volt_limit", "float", "Free LQG command limit", 0.01, 10.0, unit="V"),
     # fall-back and supervision
-    ParamSpec("slip_counts", "int", "Encoder counts of hub motion that mean a slip while holding", 1, 1000),
+    ParamSpec("slip_counts", "int", "Encoder counts of hub motion that mean a stuck hub moved (a slip while holding, a free hub under the probe, a hub still sliding in a rest window)", 1, 1000),
     ParamSpec("runaway_counts", "int", "Encoder counts of hub motion that mean a runaway of the free hub", 1, 100000),
     ParamSpec("lost_time", "float", "PSD invalid this long while it is needed: fall back", 0.001, 5.0, unit="s"),
     ParamSpec("recover_time", "float", "In fall-back, PSD valid this long: restart the fine stage", 0.01, 60.0, unit="s"),
@@ -911,7 +914,7 @@ class FineController:
         if self._mode == "idle":
             return 0.0
         # what was applied over the last period
-        u_last = self._u_tracked if self._u_tracked is not None else self._u_prev
+        u_last = (self._u_tracked if self._u_tracked is not None else self._u_prev) - self._comp_offset
         self._u_tracked = None
         self._u_last = u_last
         if psd_lost:
@@ -929,7 +932,8 @@ class FineController:
         if self._mode in ("probe", "free"):
             self._free_estimate(y, u_last)
         u = getattr(self, "_do_" + self._mode)(t, y)
-        out = self._shaper(u)
+        out = self._shaper(self._compensate(u))
+        self._comp_offset = out - u if self._deadzone > 0.0 else 0.0
         self._u_prev = out
         self._u_cmd = u
         return out
@@ -948,6 +952,7 @@ class FineController:
             "reason": self._reason,
             "k_identified": self._k_id,
             "stuck_gain": self._g0,
+            "deadzone_identified": self._deadzone,
             "hold_range": (self._g0 * self.hold_clamp) if self._g0 else None,
             "land_tolerance": self._tol_land,
             "rest_x": self._rest,
@@ -996,7 +1001,11 @@ class FineController:
         self._pair_pred = 0.0
         self._rest_before: float | None = None
         self._u_base = 0.0
-        self._s_ref: float | None = None
+        self._s_ref: float | None = None  # probe: the quiet window's rest, and a bound on its ringing
+        self._s_ring = 0.0
+        self._levels: list[tuple[float, float]] = []  # probe: (|V|, rest) per level, the quiet window first
+        self._deadzone = 0.0  # V, the amplifier dead band the probe found (raw commands until then)
+        self._comp_offset = 0.0  # the last command sent minus the one meant (dead-band compensation)
         self._pdir = 1.0
         self._err_f = 0.0
         self._err_slow = 0.0
@@ -1021,6 +1030,24 @@ class FineController:
     def _period(self) -> float:
         """The stuck beam's 1 Hz period (damped), s."""
         return 2.0 * math.pi / self._lams[0].imag
+
+    def _compensate(self, u: float) -> float:
+        """The command that gives ``u`` past the compensated amplifier dead band (inverse dead zone).
+
+        The dead band compensated is the identified one less ``deadzone_margin``:
+        an over-compensation is a relay at ``u = 0`` (a limit cycle through the
+        lightly damped stuck-beam mode), a small remaining dead band only slows
+        the hold's integral action. (An alternate-sample dither that linearises
+        the dead band was tried: on the stand-in's stuck hub the held spot then
+        drifted by 20-40 um.)
+        """
+        dz = self._deadzone
+        return u + math.copysign(dz, u) if dz > 0.0 and u != 0.0 else u
+
+    def _effective(self, v: float) -> float:
+        """What a command ``v`` gives past the identified dead band."""
+        dz = self._deadzone
+        return math.copysign(max(abs(v) - dz, 0.0), v) if dz > 0.0 else v
 
     def _lost(self, t: float) -> bool:
         return t - self._t_valid > self.params["lost_time"]
@@ -1093,57 +1120,92 @@ class FineController:
         return u
 
     def _do_probe(self, t: float, y: float | None) -> float:
+        """Hand-over probe: ramp to 0 V, a quiet rest window, a staircase of probe levels, a rest window at 0 V.
+
+        The staircase climbs ``probe_voltage`` per level (towards the target)
+        until two successive levels have each moved the rest position by more
+        than ``probe_response_min``: an amplifier dead band shows as the levels
+        that move nothing. The rests against the levels' voltages fit
+        ``rest = c + G max(0, V - deadzone)``; the step back to 0 V (from the
+        last level's ``V - deadzone``) gives the stuck gain, hence ``k_p``.
+        """
         p = self.params
         el = t - self._tp
         res = self.rig.encoder_resolution
         if y is None and self._lost(t):
             return self._fallback(t, "spot left the PSD during the probe")
-        if self._phase != "ramp" and abs(self._theta - self._enc_ref) >= 2 * res:
-            return self._enter_free(t, self._u_prev, "probe: the hub moved (encoder)")
+        if self._phase != "ramp" and abs(self._theta - self._enc_ref) >= p["slip_counts"] * res:
+            return self._enter_free(t, self._effective(self._u_prev), "probe: the hub moved (encoder)")
         thr = p["probe_free_threshold"]
         if self._phase == "ramp":
             if el >= p["handover_ramp"] - 0.5 * self.dt:
                 # a hub still sliding at hand-over has stopped by now if it sticks:
-                # from here on, two encoder counts of motion mean a free hub
+                # from here on, slip_counts of motion mean a free hub
                 self._enc_ref = self._theta
                 self._set(t, "probe", "quiet")
+                self._fitA = self._level_window(t, p["probe_quiet"])
                 return 0.0
             return self._u0 * (1.0 - el / p["handover_ramp"])
-        if self._phase == "quiet":
-            if self._s_ref is None and y is not None:
-                self._s_ref = y
-            if el >= p["probe_quiet"] - 0.5 * self.dt and self._s_ref is not None:
-                self._pdir = 1.0 if self._target >= self._s_ref else -1.0
-                self._set(t, "probe", "on")
-                self._fitA = _RestFit(self._lams, t + p["rest_settle"], t + p["probe_periods"] * self._period - 0.5 * self.dt)
-                return self._pdir * p["probe_voltage"]
-            return 0.0
-        if self._phase == "on":
-            if y is not None and abs(y - self._s_ref) > thr:
-                return self._enter_free(t, self._u_prev, "probe: the spot ran with the probe step")
-            if el >= p["probe_periods"] * self._period - 0.5 * self.dt:
+        if self._s_ref is not None and y is not None and abs(y - self._s_ref) > thr + self._s_ring:
+            # (a back-up for the encoder: beyond the quiet window's rest and ringing)
+            return self._enter_free(t, self._effective(self._u_prev), "probe: the spot ran with the probe step")
+        v_now = self._pdir * len(self._levels) * p["probe_voltage"] if self._phase == "on" else 0.0
+        if self._phase in ("quiet", "on"):
+            self._fitA.add(t, y)
+            if not self._fitA.done(t):
+                return v_now
+            if not self._window_ok(self._fitA):
+                return self._fallback(t, "probe: too few PSD samples to measure the rest position")
+            rest, ph, _ = self._fitA.solve()
+            if self._phase == "quiet":
+                self._pdir = 1.0 if self._target >= rest else -1.0
+                self._s_ref, self._s_ring = rest, 2.0 * sum(abs(z) for z in ph)
+            self._levels.append((abs(v_now), rest))
+            moved = [self._pdir * (b[1] - a[1]) > p["probe_response_min"] for a, b in zip(self._levels, self._levels[1:])]
+            if len(moved) >= 2 and moved[-1] and moved[-2]:
                 self._set(t, "probe", "off")
                 self._fit = self._new_window(t + p["rest_settle"])
                 return 0.0
-            self._fitA.add(t, y)
-            return self._pdir * p["probe_voltage"]
-        # off: measure the rest position
-        if y is not None and abs(y - self._s_ref) > thr:
-            return self._enter_free(t, 0.0, "probe: the spot ran after the probe step")
+            v_next = len(self._levels) * p["probe_voltage"]
+            if v_next > p["probe_voltage_max"] + 1e-9:
+                return self._fallback(t, f"probe: no response up to {p['probe_voltage_max']:g} V "
+                                         "(a dead band beyond it, or the spot does not follow the motor)")
+            self._set(t, "probe", "on")
+            self._fitA = self._level_window(t, p["probe_periods"] * self._period)
+            return self._pdir * v_next
+        # off: measure the rest position back at 0 V
         self._fit.add(t, y)
         if not self._fit.done(t):
             return 0.0
-        okA = self._window_ok(self._fitA)
-        okB = self._window_ok(self._fit)
-        if not (okA and okB):
+        if not self._window_ok(self._fit):
             return self._fallback(t, "probe: too few PSD samples to measure the rest position")
-        restA, _, _ = self._fitA.solve()
         restB, ph, _ = self._fit.solve()
         self._stuck = True
-        self._identify((restA - restB) / (self._pdir * p["probe_voltage"]))
+        dz = self._fit_deadzone()
+        v_last, rest_last = self._levels[-1]
+        self._deadzone = max(0.0, dz - p["deadzone_margin"])
+        self._identify((rest_last - restB) / (self._pdir * (v_last - dz)))
         self._rest, self._ph, self._rest_t = restB, ph, self._fit.t_end
         self._reason = "probe: the hub is stuck"
         return self._after_rest(t)
+
+    def _level_window(self, t: float, length: float) -> _RestFit:
+        return _RestFit(self._lams, t + self.params["rest_settle"], t + length - 0.5 * self.dt)
+
+    def _fit_deadzone(self) -> float:
+        """Least squares ``pdir rest = c + G max(0, V - d)`` over the probe's levels; ``d`` (V) on a 1 mV grid.
+
+        ``d`` is kept below the second-last level (the two last levels moved the spot)."""
+        v = np.array([a for a, _ in self._levels])
+        r = self._pdir * np.array([b for _, b in self._levels])
+        best = (math.inf, 0.0)
+        for d in np.arange(0.0, v[-2] + 1e-9, 1e-3):
+            X = np.column_stack([np.ones_like(v), np.maximum(0.0, v - d)])
+            c, *_ = np.linalg.lstsq(X, r, rcond=None)
+            sse = float(np.sum((r - X @ c) ** 2))
+            if sse < best[0] - 1e-30 and c[1] > 0:
+                best = (sse, float(d))
+        return best[1]
 
     def _window_ok(self, f: _RestFit | None) -> bool:
         return f is not None and f.n_all > 0 and len(f.t) >= max(10, self.params["rest_min_valid"] * f.n_all)
@@ -1284,7 +1346,7 @@ class FineController:
             return self._fallback(t, "spot lost while micro-stepping")
         if not self._fit.done(t):
             return self._u_base
-        moved = self._fit_enc is not None and abs(self._theta - self._fit_enc) >= 2 * self.rig.encoder_resolution
+        moved = self._fit_enc is not None and abs(self._theta - self._fit_enc) >= p["slip_counts"] * self.rig.encoder_resolution
         if moved or not self._window_ok(self._fit):
             # the hub was still sliding, or ringing took the spot off the PSD: measure again
             self._fit = self._new_window(t + self.dt)
