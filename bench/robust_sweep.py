@@ -3,9 +3,10 @@
 Run ``seed`` (0..N-1) uses the plug-in plant
 ``hubbeam_ros.rig.standin:make_imperfect_standin`` with that seed: the
 stand-in's friction drawn across the datasheet (as the default stand-in),
-plus the imperfections ``IMPERFECTION_SETS[seed % 6]`` (an amplifier dead
-band 0.05-0.5 V, an input delay 1-12 ms, a motor gain 0.65-1.35, alone and
-in pairs), magnitudes uniform in their ranges; the start angle is drawn in
+plus the imperfections ``IMPERFECTION_SETS[seed % 10]`` (an amplifier dead
+band 0.05-0.5 V, an input delay 1-12 ms, a motor gain 0.65-1.35, beam B's
+stiffness 0.9-1.1 of beam A's, alone and in pairs), magnitudes uniform in
+their ranges; the start angle is drawn in
 +/-0.5 rad. The graph runs on the embedded runtime (``run_sim``), scored on
 the true spot over the last 5 s. Prints each run, then per imperfection set
 and overall: runs held, time to spec (median / worst), hold RMS and max.

@@ -123,21 +123,26 @@ def test_a_killed_coarse_controller_is_braked_out_then_faults_at_rest(runs):
 
 
 def test_imperfect_standin_draws_each_set_within_its_stated_range():
-    """bench/robust_sweep.py's plant: seed % 6 picks the set (alone, then in pairs); magnitudes inside
-    the ranges issue 8 states (dead band up to 0.5 V, delay up to 12 ms, motor gain +/-35 %)."""
+    """bench/robust_sweep.py's plant: seed % 10 picks the set (alone, then in pairs); magnitudes inside
+    the ranges issue 8 states (dead band up to 0.5 V, delay up to 12 ms, motor gain +/-35 %, beams
+    differing by up to 10 %); the beam's stiffness reaches the stand-in's model, the rest its effects."""
     from hubbeam_ros.rig.standin import IMPERFECTION_SETS, IMPERFECTIONS, draw_imperfections, make_imperfect_standin
 
+    n = len(IMPERFECTION_SETS)
     seen = set()
-    for seed in range(60):
+    for seed in range(6 * n):
         eff = draw_imperfections(seed)
-        assert tuple(eff) == IMPERFECTION_SETS[seed % 6]
+        assert tuple(eff) == IMPERFECTION_SETS[seed % n]
         for k, v in eff.items():
             lo, hi = IMPERFECTIONS[k]
             assert lo <= v <= hi
         seen.add(tuple(eff))
-    assert len(seen) == 6 and IMPERFECTIONS["deadzone"][1] == 0.5 and IMPERFECTIONS["input_delay"][1] == 0.012
-    p = make_imperfect_standin(RIG.to_dict(), 3)
-    assert p.effects["deadzone"] == draw_imperfections(3)["deadzone"]
+    assert n == 10 and len(seen) == n
+    assert IMPERFECTIONS["deadzone"][1] == 0.5 and IMPERFECTIONS["input_delay"][1] == 0.012
+    assert IMPERFECTIONS["beam_b_stiffness"] == (0.9, 1.1) and IMPERFECTIONS["motor_gain"] == (0.65, 1.35)
+    p = make_imperfect_standin(RIG.to_dict(), 6)  # dead band + beam B
+    assert p.effects["deadzone"] == draw_imperfections(6)["deadzone"]
+    assert p.model.beam_b_stiffness == draw_imperfections(6)["beam_b_stiffness"] != 1.0
 
 
 def test_an_intruder_on_motor_cmd_is_refused_and_the_hold_is_unchanged():

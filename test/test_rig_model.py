@@ -69,6 +69,24 @@ def test_hub_clamped_frequencies(model):
     np.testing.assert_allclose(hz, [1.00, 6.78], rtol=0.01)
 
 
+def test_a_stiffer_beam_b_rings_at_the_frequencies_of_a_cantilever_with_its_stiffness():
+    # beam B with 1.1 x EI: with the hub clamped the beams decouple, so the clamped modes are
+    # beam A's and those of a cantilever solved anew with 1.1 EI (the independent shooting solution)
+    s = 1.1
+    m = HubBeamModel(RIG, 2, beam_b_stiffness=s)
+    hz = sorted(mm.undamped_hz for mm in m.modes("clamped"))
+    a = cantilever_modes(RIG.L, RIG.EI, RIG.mu, RIG.m_d, RIG.x_d, 2).hz
+    b = cantilever_modes(RIG.L, s * RIG.EI, RIG.mu, RIG.m_d, RIG.x_d, 2).hz
+    np.testing.assert_allclose(hz, sorted([*a, *b]), rtol=1e-6)
+    # with the hub free, the motor now drives every mode (the beams no longer cancel at the hub),
+    # and the asymmetric 1 Hz pair splits; the symmetric rig's hub-still modes stay undriven
+    free = m.modes("free")
+    assert all(mm.controllable for mm in free)
+    assert not all(mm.controllable for mm in HubBeamModel(RIG, 2).modes("free"))
+    with pytest.raises(ValueError, match="beam_b_stiffness"):
+        HubBeamModel(RIG, 2, beam_b_stiffness=0.0)
+
+
 def test_spring_limits_recover_free_and_clamped(model):
     # a very soft presliding spring gives the free hub; a very stiff one the clamped hub
     soft = [m.undamped_hz for m in model.modes("spring", k_spring=1e-6, c_spring=0.0)]

@@ -123,11 +123,21 @@ class HubBeamModel:
     n_modes : int
         Cantilever modes per beam. The nominal model uses 2 (datasheet); the
         plant stand-in uses more, so that a truncation gap exists.
+    beam_b_stiffness : float
+        Beam B's bending stiffness ``EI`` as a factor of beam A's (the
+        datasheet's rig: 1, two identical beams). A uniform cantilever's mode
+        shapes do not depend on ``EI`` (with the masses unchanged): beam B
+        keeps A's shapes, its modal frequencies scale by ``sqrt(factor)`` at
+        the same damping ratios. An asymmetric rig's motor then also drives
+        the modes in which the beams bend oppositely.
     """
 
-    def __init__(self, rig: Rig, n_modes: int = 2) -> None:
+    def __init__(self, rig: Rig, n_modes: int = 2, beam_b_stiffness: float = 1.0) -> None:
         if n_modes < 1:
             raise ValueError("n_modes must be >= 1")
+        if not (0.5 <= float(beam_b_stiffness) <= 2.0):
+            raise ValueError(f"beam_b_stiffness {beam_b_stiffness!r} must lie in [0.5, 2] (a factor on beam A's EI)")
+        self.beam_b_stiffness = float(beam_b_stiffness)
         self.rig = rig
         self.n_modes = n_modes
         self.beam: CantileverModes = cantilever_modes(rig.L, rig.EI, rig.mu, rig.m_d, rig.x_d, n_modes)
@@ -151,9 +161,9 @@ class HubBeamModel:
         zeta = np.array([r.damping_ratio(i) for i in range(n)])
         K = np.zeros((self.ndof, self.ndof))
         C = np.zeros((self.ndof, self.ndof))
-        for blk in (slice(1, 1 + n), slice(1 + n, 1 + 2 * n)):
-            K[blk, blk] = np.diag(w**2)
-            C[blk, blk] = np.diag(2 * zeta * w)
+        for blk, s in ((slice(1, 1 + n), 1.0), (slice(1 + n, 1 + 2 * n), self.beam_b_stiffness)):
+            K[blk, blk] = np.diag(s * w**2)
+            C[blk, blk] = np.diag(2 * zeta * np.sqrt(s) * w)
         C[0, 0] = r.viscous + r.back_emf_damping  # viscous bearing + back EMF
         self.M, self.K, self.C = M, K, C
         self.Minv = np.linalg.inv(M)

@@ -26,14 +26,20 @@ from .params import Rig, load_rig
 from .plant import HubBeamPlant
 
 __all__ = ["make_standin", "make_no_stiction_standin", "make_imperfect_standin", "draw_friction", "draw_imperfections",
-           "standin_from_settings", "IMPERFECTIONS"]
+           "standin_from_settings", "IMPERFECTIONS", "IMPERFECTION_SETS", "STRUCTURAL"]
 
 #: The imperfect rigs of issue 8 the fine stage must hold on, with the ranges a lab's rig may show:
-#: an amplifier dead band (V), an input delay (s), the motor's gain off by a factor.
-IMPERFECTIONS = {"deadzone": (0.05, 0.5), "input_delay": (0.001, 0.012), "motor_gain": (0.65, 1.35)}
-#: alone and two at a time, in this order by seed (seed % 6)
-IMPERFECTION_SETS = (("deadzone",), ("input_delay",), ("motor_gain",), ("deadzone", "input_delay"),
-                     ("deadzone", "motor_gain"), ("input_delay", "motor_gain"))
+#: an amplifier dead band (V), an input delay (s), the motor's gain off by a factor, beam B's
+#: stiffness off beam A's by a factor (up to 10 %).
+IMPERFECTIONS = {"deadzone": (0.05, 0.5), "input_delay": (0.001, 0.012), "motor_gain": (0.65, 1.35),
+                 "beam_b_stiffness": (0.9, 1.1)}
+#: the structural ones (the stand-in's model), the others are plant effects (hubbeam_ros.rig.plant.EFFECT_KEYS)
+STRUCTURAL = ("beam_b_stiffness",)
+#: alone and two at a time, in this order by seed (seed % 10)
+IMPERFECTION_SETS = (("deadzone",), ("input_delay",), ("motor_gain",), ("beam_b_stiffness",),
+                     ("deadzone", "input_delay"), ("deadzone", "motor_gain"), ("deadzone", "beam_b_stiffness"),
+                     ("input_delay", "motor_gain"), ("input_delay", "beam_b_stiffness"),
+                     ("motor_gain", "beam_b_stiffness"))
 
 
 def draw_friction(rig: Rig, seed: int) -> dict[str, float]:
@@ -56,13 +62,13 @@ def standin_from_settings(rig: Rig, settings: Mapping[str, Any]) -> HubBeamPlant
 
     ``settings`` keys: ``friction`` (a :func:`friction_from_spec` dict),
     ``effects`` (plant effects, :data:`hubbeam_ros.rig.plant.EFFECT_KEYS`),
-    and optional ``n_modes``, ``geometry``, ``substep`` overriding the rig's
-    ``standin`` section. Rig-level variants (tip mass, damping) are applied
+    ``beam_b_stiffness`` (beam B's EI over beam A's, default 1), and optional
+    ``n_modes``, ``geometry``, ``substep`` overriding the rig's ``standin`` section. Rig-level variants (tip mass, damping) are applied
     to ``rig`` by the caller with :func:`hubbeam_ros.rig.params.with_overrides`.
     """
     sec = dict(rig.source.get("standin", {}))
     n_modes = int(settings.get("n_modes", sec.get("n_modes", 5)))
-    model = HubBeamModel(rig, n_modes)
+    model = HubBeamModel(rig, n_modes, float(settings.get("beam_b_stiffness", 1.0)))
     spec = {"law": sec.get("friction_law", "lugre"), "v_stribeck": sec.get("v_stribeck", 1e-3)}
     spec.update(settings.get("friction", {}))
     friction = friction_from_spec(spec, rig, model.J_total)
@@ -83,16 +89,20 @@ def make_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:
 
 
 def draw_imperfections(seed: int) -> dict[str, float]:
-    """Plant effects for ``seed``: the set ``IMPERFECTION_SETS[seed % 6]``, each magnitude uniform in its range."""
+    """Imperfections for ``seed``: the set ``IMPERFECTION_SETS[seed % 10]``, each magnitude uniform in its range."""
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x1A9E7F]))
     return {k: float(rng.uniform(*IMPERFECTIONS[k])) for k in IMPERFECTION_SETS[int(seed) % len(IMPERFECTION_SETS)]}
 
 
 def make_imperfect_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:
     """A plug-in plant for rehearsing imperfect rigs: :func:`make_standin`'s friction for ``seed`` plus the
-    imperfections :func:`draw_imperfections` draws for it (a dead band, an input delay, a motor gain off)."""
+    imperfections :func:`draw_imperfections` draws for it (a dead band, an input delay, a motor gain off,
+    beams of unequal stiffness)."""
     r = rig if isinstance(rig, Rig) else load_rig(rig)
-    return standin_from_settings(r, {"friction": draw_friction(r, seed), "effects": draw_imperfections(seed)})
+    imp = draw_imperfections(seed)
+    settings = {"friction": draw_friction(r, seed), "effects": {k: v for k, v in imp.items() if k not in STRUCTURAL}}
+    settings.update({k: v for k, v in imp.items() if k in STRUCTURAL})
+    return standin_from_settings(r, settings)
 
 
 def make_no_stiction_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:
