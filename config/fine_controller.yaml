@@ -22,12 +22,17 @@
     rest_settle: 0.1              # s
     rest_window_periods: 0.7      # stuck-beam 1 Hz periods per rest window (least squares with the two modes)
     rest_min_valid: 0.5           # fraction of valid PSD samples in a window
+    rest_min_samples: 10          # valid samples a rest window needs at least
     # micro-steps
     pulse_width: 0.002            # s
     pulse_voltage_range: [0.5, 8.0]   # V
     table_presliding_fraction: 0.01   # slip table model: nearly rigid stick
     slip_adapt_gain: 0.7
     slip_correction_limits: [0.3, 3.0]
+    slip_ratio_limit: 3.0         # a pair's measured/predicted slip clipped to [1/3, 3] before adapting
+    slip_adapt_min: 2.0           # adapt only on pairs that predict at least 2 smallest slips
+    split_slips_above: 4.5        # smallest slips: a larger total is split into sub-pulses (6.8 Hz cancelled)
+    step_lost_periods: 2.0        # stuck-beam periods without a valid PSD reading while stepping: fall back
     ring_tolerance: 5.0e-6        # m
     ring_hold_tolerance: 3.0e-5   # m
     pulse_slip_max: 1.5e-4        # rad
@@ -46,6 +51,8 @@
     hold_offset_noise: 1.0e-7     # m per sample
     hold_beam_noise: 3.0e-6       # m/s of spot rate per sample (beam disturbance: slips, bumps)
     hold_runoff: 2.0e-4           # m
+    hold_error_filter: 0.2        # s, spot-error filter of the run-off detection
+    hold_clamp_share: 0.95        # of hold_clamp: on the clamp (averaged over a ringing period)
     hold_clamp_time: 1.0          # s
     # free-hub LQG (nominal model, friction slope coulomb / tanh_velocity)
     free_spot_tol: 1.0e-4         # m

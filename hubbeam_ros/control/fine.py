@@ -148,12 +148,17 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("rest_settle", "float", "Wait after a command change or slip before a rest window", 0.0, 1.0, unit="s"),
     ParamSpec("rest_window_periods", "float", "Rest window length in stuck-beam 1 Hz periods", 0.3, 5.0),
     ParamSpec("rest_min_valid", "float", "Fraction of valid PSD samples a rest window needs", 0.1, 1.0),
+    ParamSpec("rest_min_samples", "int", "Valid PSD samples a rest window needs at least (the fit has 5 unknowns)", 5, 10000),
     # micro-steps
     ParamSpec("pulse_width", "float", "Micro-step pulse width", 0.001, 0.02, unit="s"),
     ParamSpec("pulse_voltage_range", "float_array", "Micro-step pulse amplitude [min, max]", 0.05, 10.0, unit="V"),
     ParamSpec("table_presliding_fraction", "float", "Slip table model: presliding angle as a fraction of the nominal (a nearly rigid stick)", 1e-4, 1.0),
     ParamSpec("slip_adapt_gain", "float", "Exponent of the online slip-table correction per measured pair (0 = none, 1 = full)", 0.0, 1.0),
     ParamSpec("slip_correction_limits", "float_array", "Slip-table correction factor limits [lo, hi]", 0.05, 20.0),
+    ParamSpec("slip_ratio_limit", "float", "A pair's measured/predicted slip ratio is clipped to [1/this, this] before it adapts the table", 1.0, 100.0),
+    ParamSpec("slip_adapt_min", "float", "A pair adapts the slip table only when its predicted slip is at least this many smallest slips", 0.0, 100.0),
+    ParamSpec("split_slips_above", "float", "A total slip beyond this many smallest slips is split into sub-pulses tau2 apart (cancels the 6.8 Hz ringing)", 1.0, 100.0),
+    ParamSpec("step_lost_periods", "float", "Micro-stepping: spot invalid for this many stuck-beam periods falls back", 0.1, 20.0),
     ParamSpec("ring_tolerance", "float", "1 Hz ringing amplitude below which a pair ignores it", 0.0, 1e-3, unit="m"),
     ParamSpec("ring_hold_tolerance", "float", "1 Hz ringing amplitude the hold LQG is left to damp (no pair fired for it alone)", 0.0, 1e-3, unit="m"),
     ParamSpec("pulse_slip_max", "float", "Largest slip asked of one pulse (larger moves take more pairs; a big slip's neighbour slips less alike)", 1e-7, 1e-2, unit="rad"),
@@ -172,6 +177,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("hold_beam_noise", "float", "Hold Kalman filter: beam modal-velocity disturbance per sample, in spot rate (slips and bumps ring the beams)", 0.0, 1.0, unit="m/s"),
     ParamSpec("hold_offset_noise", "float", "Hold Kalman filter: rest-offset random walk per sample", 1e-12, 1e-4, unit="m"),
     ParamSpec("hold_runoff", "float", "Hold: filtered spot error that means the hub slipped", 1e-5, 5e-3, unit="m"),
+    ParamSpec("hold_error_filter", "float", "Hold: time constant of the spot-error filter that detects a run-off", 0.001, 10.0, unit="s"),
+    ParamSpec("hold_clamp_share", "float", "Hold: the command counts as on the clamp beyond this share of it (averaged over a ringing period)", 0.1, 1.0),
     ParamSpec("hold_clamp_time", "float", "Hold: time on the clamp, spot off target, before re-stepping", 0.05, 30.0, unit="s"),
     # free-hub LQG (nominal model)
     ParamSpec("free_spot_tol", "float", "Free LQR: spot error that costs as much as free_volt_tol", 1e-7, 1e-1, unit="m"),
@@ -1208,7 +1215,8 @@ class FineController:
         return best[1]
 
     def _window_ok(self, f: _RestFit | None) -> bool:
-        return f is not None and f.n_all > 0 and len(f.t) >= max(10, self.params["rest_min_valid"] * f.n_all)
+        p = self.params
+        return f is not None and f.n_all > 0 and len(f.t) >= max(p["rest_min_samples"], p["rest_min_valid"] * f.n_all)
 
     def _identify(self, g0: float) -> None:
         """Stuck gain (m/V) measured by the probe -> presliding stiffness -> hold design."""
@@ -1235,8 +1243,9 @@ class FineController:
             meas = (self._rest - self._rest_before) / D
             self._last_slip = meas
             pred = self._pair_pred
-            if abs(pred) >= 2 * self.table.min_slip * self._slip_corr and meas * pred > 0:
-                ratio = min(3.0, max(1.0 / 3.0, meas / pred))
+            if abs(pred) >= p["slip_adapt_min"] * self.table.min_slip * self._slip_corr and meas * pred > 0:
+                r_lim = p["slip_ratio_limit"]
+                ratio = min(r_lim, max(1.0 / r_lim, meas / pred))
                 lo, hi = p["slip_correction_limits"]
                 self._slip_corr = min(hi, max(lo, self._slip_corr * ratio ** p["slip_adapt_gain"]))
         self._rest_before = None
@@ -1283,7 +1292,7 @@ class FineController:
         D = self.rig.D
         total = err / D if abs(err) > self._tol_land else 0.0
         smin, smax = tab.min_slip * c, min(tab.max_slip * c, p["pulse_slip_max"])
-        n_sub = 2 if abs(total) > 4.5 * smin else 1
+        n_sub = 2 if abs(total) > p["split_slips_above"] * smin else 1
         # keep the spot on the PSD: a group of sub-pulses swings it the wrong way by excursion * slip
         room = self.rig.psd_radius - p["edge_margin"] - abs(self._rest)
         smax = max(smin, min(smax, room / (n_sub * tab.excursion))) if tab.excursion > 0 else smax
@@ -1342,7 +1351,7 @@ class FineController:
         self._fit.add(t, y)
         if self._fit_enc is None and t >= self._fit.t_start - 0.5 * self.dt:
             self._fit_enc = self._theta
-        if y is None and t - self._t_valid > 2.0 * self._period:
+        if y is None and t - self._t_valid > p["step_lost_periods"] * self._period:
             return self._fallback(t, "spot lost while micro-stepping")
         if not self._fit.done(t):
             return self._u_base
@@ -1386,7 +1395,7 @@ class FineController:
         if y is None and self._lost(t):
             return self._fallback(t, "spot left the PSD while holding")
         e = None if y is None else y - self._target
-        a = self.dt / 0.2
+        a = self.dt / p["hold_error_filter"]
         if e is not None:
             self._err_f += a * (e - self._err_f)
         slipped = abs(self._theta - self._enc_ref) >= p["slip_counts"] * self.rig.encoder_resolution
@@ -1405,7 +1414,7 @@ class FineController:
         self._v_slow += b * (lq.v_raw - self._v_slow)
         if e is not None:
             self._err_slow += b * (e - self._err_slow)
-        if abs(self._v_slow) >= 0.95 * self.hold_clamp and abs(self._err_slow) > self._tol_land:
+        if abs(self._v_slow) >= p["hold_clamp_share"] * self.hold_clamp and abs(self._err_slow) > self._tol_land:
             self._clamp_timer += self.dt
         else:
             self._clamp_timer = 0.0
