@@ -40,6 +40,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         (share(), ["package.xml"]),
         (share("config"), files("config/*.yaml")),
+        (share("config/sros2"), files("config/sros2/*.xml")),
         (share("launch"), files("launch/*.py")),
         (share("urdf"), files("urdf/*")),
         # The interface definitions, read by the rosbags typestore when the

@@ -192,6 +192,19 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_security_policy(args: argparse.Namespace) -> int:
+    from .security import policy_xml
+
+    text = policy_xml(args.namespace)
+    if args.out:
+        from pathlib import Path
+
+        Path(args.out).write_text(text)
+    else:
+        print(text, end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hubbeam", description="Hub-beam pointing rig: model, simulation, diagnosis.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -205,6 +218,11 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--rig", default=None, help="rig YAML (default config/rig.yaml)")
     u.add_argument("--out", default=None, metavar="FILE", help="write it to FILE")
     u.set_defaults(func=_cmd_urdf)
+
+    sp = sub.add_parser("security-policy", help="print the graph's SROS2 policy (only the supervisor publishes motor/cmd)")
+    sp.add_argument("--namespace", default="/hubbeam", help="the graph's namespace (default /hubbeam)")
+    sp.add_argument("--out", default=None, metavar="FILE", help="write it to FILE (config/sros2/policy.xml is /hubbeam's)")
+    sp.set_defaults(func=_cmd_security_policy)
 
     s = sub.add_parser("sim", help="run the whole node graph on the embedded runtime and record a bag")
     s.add_argument("--seed", type=int, default=0, help="seed of the plant stand-in and the sensor noise (default 0)")

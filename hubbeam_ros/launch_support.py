@@ -74,6 +74,20 @@ def loop_timing_overrides(loop_latency: float) -> dict:
             "coarse_controller": {"loop_latency": float(loop_latency)}}
 
 
+def enclave_args(process: str, enclaves: bool) -> list[str]:
+    """``--ros-args`` of ``process`` under SROS2 (``enclaves:=true``): its enclave (hubbeam_ros/security.py)."""
+    from .security import enclave
+
+    return ["--enclave", enclave(process)] if enclaves else []
+
+
+def tools_env(enclaves: bool) -> dict[str, str]:
+    """Environment of a ROS tool the launch starts (``ros2 bag record``) under SROS2: the tools' enclave."""
+    from .security import enclave
+
+    return {"ROS_SECURITY_ENCLAVE_OVERRIDE": enclave("tools")} if enclaves else {}
+
+
 def merge_overrides(*parts: dict) -> dict:
     """Per-node override dicts merged, later ones winning per parameter."""
     out: dict = {}

@@ -36,14 +36,16 @@ from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from hubbeam_ros.launch_support import (LAYOUTS, graph_nodes, loop_timing_overrides, merge_overrides, overrides_file,
-                                        record_command, robot_description, sim_overrides, truthy)
+from hubbeam_ros.launch_support import (LAYOUTS, enclave_args, graph_nodes, loop_timing_overrides, merge_overrides,
+                                        overrides_file, record_command, robot_description, sim_overrides, tools_env,
+                                        truthy)
 from hubbeam_ros.parameters import param_file
 
 
 def _nodes(context):
     arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
     ns = arg("namespace")
+    sec = truthy(arg("enclaves"))
     layout = arg("layout")
     if layout not in LAYOUTS:
         raise RuntimeError(f"layout:={layout} is not one of {', '.join(LAYOUTS)}")
@@ -59,17 +61,21 @@ def _nodes(context):
     if layout == "rig":
         files = [f for n in nodes for f in n.parameters] + [str(param_file("rig_host")), ovr]
         actions.append(Node(package="hubbeam_ros", executable="rig_host", namespace=ns, output="screen",
+                            ros_arguments=enclave_args("rig_host", sec),
                             arguments=["--nodes", ",".join(n.name for n in nodes)], parameters=files))
     else:
         for n in nodes:
             sim_time = [{"use_sim_time": True}] if lockstep and n.name != "plant_sim" else []
             actions.append(Node(package="hubbeam_ros", executable=n.executable, name=n.name, namespace=ns,
-                                parameters=n.parameters + [ovr] + sim_time, output="screen"))
+                                parameters=n.parameters + [ovr] + sim_time, output="screen",
+                                ros_arguments=enclave_args(n.name, sec)))
     actions.append(Node(package="robot_state_publisher", executable="robot_state_publisher", namespace=ns,
+                        ros_arguments=enclave_args("robot_state_publisher", sec),
                         parameters=[{"robot_description": robot_description(), "use_sim_time": lockstep}],
                         remappings=[("joint_states", "encoder")], output="screen"))
     if truthy(arg("record")):
-        actions.append(ExecuteProcess(cmd=record_command(ns, arg("bag")), output="screen"))
+        actions.append(ExecuteProcess(cmd=record_command(ns, arg("bag")), output="screen",
+                                      additional_env=tools_env(sec)))
     return actions
 
 
@@ -86,6 +92,9 @@ def generate_launch_description():
                               description="rig layout: the plant in a process of its own (process) or in rig_host (inline)"),
         DeclareLaunchArgument("loop_latency", default_value="0.0",
                               description="s: the amplifier writes sample t_k's command at t_k + this, the coarse stage is designed for it"),
+        DeclareLaunchArgument("enclaves", default_value="false",
+                              description="run every process under its SROS2 enclave (hubbeam security-policy; "
+                                          "set ROS_SECURITY_KEYSTORE, ROS_SECURITY_ENABLE=true, ROS_SECURITY_STRATEGY=Enforce)"),
         DeclareLaunchArgument("record", default_value="false"),
         DeclareLaunchArgument("bag", default_value="", description="bag directory (default: a new timestamped one)"),
         OpaqueFunction(function=_nodes),

@@ -50,6 +50,29 @@ def _launch_cmd(a: argparse.Namespace) -> list[str]:
         + _record_args(a)
 
 
+def _security(a: argparse.Namespace) -> tuple[dict[str, str], list[str]]:
+    """``--keystore DIR``: the graph under SROS2 (hubbeam_ros/security.py): the environment of the launch,
+    and this observer's ``--ros-args`` (the tools' enclave). A keystore not made yet is generated from
+    the graph's policy for this namespace (``ros2 security generate_artifacts``)."""
+    env = dict(os.environ)
+    if not a.keystore:
+        return env, []
+    from ..security import enclave, policy_xml
+
+    ks = Path(a.keystore).resolve()
+    if not (ks / "enclaves").is_dir():
+        ks.mkdir(parents=True, exist_ok=True)
+        (ks / "policy.xml").write_text(policy_xml(a.namespace))
+        gen = subprocess.run(["ros2", "security", "generate_artifacts", "-k", str(ks), "-p", str(ks / "policy.xml")],
+                             capture_output=True, text=True)
+        if gen.returncode != 0:
+            raise RuntimeError(f"ros2 security generate_artifacts failed for {ks}: {gen.stderr.strip()[-500:]}")
+        print(f"ros-demo: keystore {ks} generated from the graph's policy for /{a.namespace.strip('/')}", file=sys.stderr)
+    env.update(ROS_SECURITY_KEYSTORE=str(ks), ROS_SECURITY_ENABLE="true", ROS_SECURITY_STRATEGY="Enforce")
+    os.environ.update(ROS_SECURITY_KEYSTORE=str(ks), ROS_SECURITY_ENABLE="true", ROS_SECURITY_STRATEGY="Enforce")
+    return env, ["--ros-args", "--enclave", enclave("tools")]
+
+
 def _record_args(a: argparse.Namespace) -> list[str]:
     """``--record``: every topic to ``OUT/bag`` with ``ros2 bag record`` (the launch files' record:=true)."""
     return ["record:=true", f"bag:={Path(a.out).resolve() / 'bag'}"] if a.record else []
@@ -131,10 +154,11 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
           f"{100 * machine['lost']['share']:.1f} % of a spinning thread's time lost, longest gap "
           f"{machine['lost']['longest_ms']:.1f} ms (bench/machine_jitter.py)", file=sys.stderr)
     log = open(out / "launch.log", "w")
-    cmd = _launch_cmd(a)
+    env, observer_args = _security(a)
+    cmd = _launch_cmd(a) + (["enclaves:=true"] if a.keystore else [])
     print(f"ros-demo: {' '.join(cmd)}", file=sys.stderr)
-    launch = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    rclpy.init()
+    launch = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, env=env)
+    rclpy.init(args=observer_args or None)
     node = Node("ros_demo_observer")
     ns = "/" + a.namespace.strip("/")
     truth: list[tuple[int, float, float]] = []  # (stamp, spot_x, receive wall ns)
@@ -317,6 +341,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--record", action="store_true", help="record every topic to OUT/bag (ros2 bag record)")
     ap.add_argument("--loop-latency", type=float, default=0.0,
                     help="sim graph: the loop's latency designed in, s (sim.launch.py loop_latency:=)")
+    ap.add_argument("--keystore", default=None, metavar="DIR",
+                    help="run the graph under SROS2 from this keystore (generated from the graph's policy if "
+                         "DIR has none): every process in its enclave, only the supervisor may publish motor/cmd")
     ap.add_argument("--startup-timeout", type=float, default=180.0)
     ap.add_argument("--lockstep-slowdown", type=float, default=20.0,
                     help="lock-step: allow this many seconds of wall time per simulated second")
