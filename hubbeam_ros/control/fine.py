@@ -806,6 +806,23 @@ class FineController:
     (already on a DAC level when ``dac_noise_shaping``); ``track(u)`` may
     then report what was really applied. ``hub_angle`` (the encoder) is used
     only to detect a slip or a runaway, never as position feedback.
+
+    The stage is always in one *phase*, a small state object of its own
+    (:class:`_Probe`, :class:`_Rest`, :class:`_Step`, :class:`_Hold`,
+    :class:`_Free`, :class:`_Fallback`) whose ``step`` returns the command
+    or hands over to the next phase through :meth:`_go`. The controller
+    keeps what the phases share: what was learnt about the rig (stiffness,
+    dead band, slip-table correction), the last rest measurement, the
+    command bookkeeping and the PSD's validity.
+
+    Transitions::
+
+        start --> Probe --stuck--> (rest known) --+--> Hold <-------------+
+                    |                             |      | slip           |
+                    +--moved/ran--> Free          |      v                |
+                                                  +--> Step(pair) --> Rest --+
+                                                        ^  (clamp: unload)
+        any phase --spot lost--> Fallback --PSD back--> start
     """
 
     def __init__(self, rig: Rig | Mapping[str, Any], params: Mapping[str, Any] | None = None) -> None:
@@ -828,8 +845,6 @@ class FineController:
         self.table = slip_table(r, p, self.model) if self.spring else None
         self._shaper = _Shaper(r.dac_lsb, r.v_max, bool(p["dac_noise_shaping"]))
         self._target = float(p["target_x"])
-        self._mode = "idle"
-        self._phase = ""
         self._slip_corr = 1.0
         self._reset_state()
 
@@ -837,7 +852,7 @@ class FineController:
     @property
     def mode(self) -> str:
         """One of :data:`MODES`."""
-        return self._mode
+        return self._state.mode
 
     @property
     def target_x(self) -> float:
@@ -853,7 +868,7 @@ class FineController:
 
     @property
     def active(self) -> bool:
-        return self._mode not in ("idle",)
+        return self._state.mode != "idle"
 
     def start(self, t: float, u_applied: float, hub_angle: float) -> None:
         """Take over at time ``t`` from a stage that was applying ``u_applied`` (V); bumpless."""
@@ -864,19 +879,14 @@ class FineController:
         u0 = float(u_applied) if math.isfinite(float(u_applied)) else 0.0
         self._u0 = u0
         self._u_prev = u0
-        self._enc0 = float(hub_angle)
         self._shaper.reset()
         self._free = _Lqg(self.free_design, self.params["free_volt_limit"])
         self._free_primed = False
-        if self.spring:
-            self._set(t, "probe", "ramp")
-        else:
-            self._set(t, "free", "wait")
+        self._state = _Probe(self, t) if self.spring else _Free(self, t, waiting=True)
 
     def stop(self) -> None:
         """Hand back: the controller goes idle and returns 0 V."""
-        self._mode = "idle"
-        self._phase = ""
+        self._state = _Idle(self, 0.0)
 
     def reset(self) -> None:
         """Idle, and forget what was learnt about the rig (the slip-table correction).
@@ -884,7 +894,6 @@ class FineController:
         :meth:`start` keeps the correction: a hand-over after a fall-back is on
         the same rig.
         """
-        self.stop()
         self._slip_corr = 1.0
         self._reset_state()
 
@@ -918,9 +927,9 @@ class FineController:
         ``lost_time`` still counts as a lost spot). Returns the command (V) for
         the coming sample period.
         """
-        if self._mode == "idle":
+        if self._state.mode == "idle":
             return 0.0
-        # what was applied over the last period
+        # what was applied over the last period (past the compensated dead band)
         u_last = (self._u_tracked if self._u_tracked is not None else self._u_prev) - self._comp_offset
         self._u_tracked = None
         self._u_last = u_last
@@ -935,10 +944,10 @@ class FineController:
                 self._n_valid = 0
         self._last_y = y
         self._theta = float(hub_angle)
-        # background free-hub estimator (probe and free modes)
-        if self._mode in ("probe", "free"):
+        # background free-hub estimator (probe and free phases)
+        if self._state.mode in ("probe", "free"):
             self._free_estimate(y, u_last)
-        u = getattr(self, "_do_" + self._mode)(t, y)
+        u = self._state.step(t, y)
         out = self._shaper(self._compensate(u))
         self._comp_offset = out - u if self._deadzone > 0.0 else 0.0
         self._u_prev = out
@@ -948,14 +957,15 @@ class FineController:
     def status(self) -> dict[str, Any]:
         """A snapshot for the supervisor, the status topic and logs (plain Python values)."""
         ring = abs(self._ph[0]) if self._ph else None
+        lqg = getattr(self._state, "lqg", None)
         return {
-            "mode": self._mode,
-            "phase": self._phase,
+            "mode": self._state.mode,
+            "phase": self._state.name,
             "design_model": self.params["design_model"],
             "stuck": self._stuck,
             "target_x": self._target,
             "command": self._u_cmd,
-            "fallback": self._mode == "fallback",
+            "fallback": self._state.mode == "fallback",
             "reason": self._reason,
             "k_identified": self._k_id,
             "stuck_gain": self._g0,
@@ -968,62 +978,52 @@ class FineController:
             "slip_correction": self._slip_corr,
             "last_slip": self._last_slip,
             "hold_clamp": self.hold_clamp,
-            "saturated": bool(self._lqg.saturated) if self._lqg is not None else False,
-            "in_hold_since": self._hold_since,
+            "saturated": bool(lqg.saturated) if lqg is not None else False,
+            "in_hold_since": self._state.t_enter if self._state.mode == "hold" else None,
         }
 
-    # -- helpers -------------------------------------------------------------------
+    # -- shared state and helpers ------------------------------------------------------
     def _reset_state(self) -> None:
+        self._state: _Phase = _Idle(self, 0.0)
+        # the engagement
         self._t0 = 0.0
-        self._tp = 0.0
         self._u0 = 0.0
+        self._t_valid = -math.inf
+        self._n_valid = 0
+        self._last_y: float | None = None
+        self._theta = 0.0
+        # command bookkeeping
         self._u_prev = 0.0
         self._u_cmd = 0.0
         self._u_tracked: float | None = None
         self._u_last = 0.0
-        self._enc0 = 0.0
-        self._enc_ref = 0.0
-        self._theta = 0.0
-        self._t_valid = -math.inf
-        self._n_valid = 0
-        self._last_y: float | None = None
+        self._comp_offset = 0.0  # the last command sent minus the one meant (dead-band compensation)
+        self._u_base = 0.0  # the steady command under micro-steps and rest windows
+        # what was learnt about the rig
         self._stuck: bool | None = None
         self._reason = ""
         self._k_id: float | None = None
         self._g0: float | None = None
+        self._deadzone = 0.0  # V, the amplifier dead band the probe found (raw commands until then)
         self._tol_land = self.params["land_tolerance"]
+        # the last rest measurement: rest position, ringing phasors at _rest_t
         self._rest: float | None = None
         self._rest_t = 0.0
         self._ph: list[complex] = []
+        # micro-stepping
         self._pairs = 0  # in this stepping episode
         self._pairs_total = 0
         self._last_slip: float | None = None
-        self._lqg: _Lqg | None = None
+        self._rest_before: float | None = None  # the rest before the pair in flight, and its predicted slip
+        self._pair_pred = 0.0
+        # the free-hub LQG, also a background estimator while probing
         self._free: _Lqg | None = None
         self._free_primed = False
-        self._fit: _RestFit | None = None
-        self._fit_enc: float | None = None
-        self._fitA: _RestFit | None = None
-        self._pulses: list[tuple[float, float]] = []
-        self._pair_pred = 0.0
-        self._rest_before: float | None = None
-        self._u_base = 0.0
-        self._s_ref: float | None = None  # probe: the quiet window's rest, and a bound on its ringing
-        self._s_ring = 0.0
-        self._levels: list[tuple[float, float]] = []  # probe: (|V|, rest) per level, the quiet window first
-        self._deadzone = 0.0  # V, the amplifier dead band the probe found (raw commands until then)
-        self._comp_offset = 0.0  # the last command sent minus the one meant (dead-band compensation)
-        self._pdir = 1.0
-        self._err_f = 0.0
-        self._err_slow = 0.0
-        self._v_slow = 0.0
-        self._clamp_timer = 0.0
-        self._hold_since: float | None = None
-        self._unload: list[tuple[float, float]] = []
-        self._blend: tuple[float, float] | None = None
 
-    def _set(self, t: float, mode: str, phase: str) -> None:
-        self._mode, self._phase, self._tp = mode, phase, float(t)
+    def _go(self, state: "_Phase", t: float, y: float | None) -> float:
+        """Enter ``state`` and return its command for this sample."""
+        self._state = state
+        return state.step(t, y)
 
     @staticmethod
     def _dc_gain(d: LqgDesign) -> float:
@@ -1061,14 +1061,20 @@ class FineController:
 
     def _fallback(self, t: float, reason: str) -> float:
         self._reason = reason
-        self._lqg = None
-        self._set(t, "fallback", "zero")
+        self._state = _Fallback(self, t)
         return 0.0
 
     def _new_window(self, t_start: float) -> _RestFit:
-        self._fit_enc = None
         tw = self.params["rest_window_periods"] * self._period
         return _RestFit(self._lams, t_start, t_start + tw - 0.5 * self.dt)
+
+    def _window_ok(self, f: _RestFit | None) -> bool:
+        p = self.params
+        return f is not None and f.n_all > 0 and len(f.t) >= max(p["rest_min_samples"], p["rest_min_valid"] * f.n_all)
+
+    def _moved(self, ref: float) -> bool:
+        """The encoder moved ``slip_counts`` from ``ref``: a stuck hub did not stay stuck."""
+        return abs(self._theta - ref) >= self.params["slip_counts"] * self.rig.encoder_resolution
 
     def _free_estimate(self, y: float | None, u_last: float) -> None:
         f = self._free
@@ -1083,140 +1089,6 @@ class FineController:
             return
         f.time_update(u_last)
         f.measure(y)
-
-    # -- modes -----------------------------------------------------------------------
-    def _do_fallback(self, t: float, y: float | None) -> float:
-        if self._n_valid * self.dt >= self.params["recover_time"]:
-            corr = self._slip_corr
-            self.start(t, 0.0, self._theta)
-            self._slip_corr = corr
-        return 0.0
-
-    def _enter_free(self, t: float, u_now: float, reason: str) -> float:
-        self._stuck = False if self.spring else None  # the nominal design never asks
-        self._reason = reason
-        self._lqg = self._free
-        # the LQG starts from its own equilibrium (a free hub needs no steady
-        # command); the applied command is blended into it over handover_ramp
-        self._free.bumpless(0.0, integrator=False)
-        self._blend = (t, u_now)
-        self._enc_ref = self._theta
-        self._set(t, "free", "lqg")
-        return self._do_free(t, y=self._last_y)
-
-    def _do_free(self, t: float, y: float | None) -> float:
-        p = self.params
-        if self._phase == "wait":  # nominal design: waiting for a first PSD sample
-            if not self._free_primed:
-                if self._lost(t) and t - self._t0 > p["lost_time"]:
-                    return self._fallback(t, "no PSD reading at hand-over")
-                return self._u0
-            return self._enter_free(t, self._u0, "nominal design: free-hub LQG")
-        if y is None and self._lost(t):
-            return self._fallback(t, "spot left the PSD (free hub)")
-        if abs(self._theta - self._enc_ref) >= p["runaway_counts"] * self.rig.encoder_resolution:
-            return self._fallback(t, "hub ran away (encoder)")
-        f = self._free
-        u = f.control(None if y is None else y - self._target)
-        if self._blend is not None:
-            w = 1.0 - (t - self._blend[0]) / p["handover_ramp"]
-            if w <= 0.0:
-                self._blend = None
-            else:
-                u = w * self._blend[1] + (1.0 - w) * u
-        return u
-
-    def _do_probe(self, t: float, y: float | None) -> float:
-        """Hand-over probe: ramp to 0 V, a quiet rest window, a staircase of probe levels, a rest window at 0 V.
-
-        The staircase climbs ``probe_voltage`` per level (towards the target)
-        until two successive levels have each moved the rest position by more
-        than ``probe_response_min``: an amplifier dead band shows as the levels
-        that move nothing. The rests against the levels' voltages fit
-        ``rest = c + G max(0, V - deadzone)``; the step back to 0 V (from the
-        last level's ``V - deadzone``) gives the stuck gain, hence ``k_p``.
-        """
-        p = self.params
-        el = t - self._tp
-        res = self.rig.encoder_resolution
-        if y is None and self._lost(t):
-            return self._fallback(t, "spot left the PSD during the probe")
-        if self._phase != "ramp" and abs(self._theta - self._enc_ref) >= p["slip_counts"] * res:
-            return self._enter_free(t, self._effective(self._u_prev), "probe: the hub moved (encoder)")
-        thr = p["probe_free_threshold"]
-        if self._phase == "ramp":
-            if el >= p["handover_ramp"] - 0.5 * self.dt:
-                # a hub still sliding at hand-over has stopped by now if it sticks:
-                # from here on, slip_counts of motion mean a free hub
-                self._enc_ref = self._theta
-                self._set(t, "probe", "quiet")
-                self._fitA = self._level_window(t, p["probe_quiet"])
-                return 0.0
-            return self._u0 * (1.0 - el / p["handover_ramp"])
-        if self._s_ref is not None and y is not None and abs(y - self._s_ref) > thr + self._s_ring:
-            # (a back-up for the encoder: beyond the quiet window's rest and ringing)
-            return self._enter_free(t, self._effective(self._u_prev), "probe: the spot ran with the probe step")
-        v_now = self._pdir * len(self._levels) * p["probe_voltage"] if self._phase == "on" else 0.0
-        if self._phase in ("quiet", "on"):
-            self._fitA.add(t, y)
-            if not self._fitA.done(t):
-                return v_now
-            if not self._window_ok(self._fitA):
-                return self._fallback(t, "probe: too few PSD samples to measure the rest position")
-            rest, ph, _ = self._fitA.solve()
-            if self._phase == "quiet":
-                self._pdir = 1.0 if self._target >= rest else -1.0
-                self._s_ref, self._s_ring = rest, 2.0 * sum(abs(z) for z in ph)
-            self._levels.append((abs(v_now), rest))
-            moved = [self._pdir * (b[1] - a[1]) > p["probe_response_min"] for a, b in zip(self._levels, self._levels[1:])]
-            if len(moved) >= 2 and moved[-1] and moved[-2]:
-                self._set(t, "probe", "off")
-                self._fit = self._new_window(t + p["rest_settle"])
-                return 0.0
-            v_next = len(self._levels) * p["probe_voltage"]
-            if v_next > p["probe_voltage_max"] + 1e-9:
-                return self._fallback(t, f"probe: no response up to {p['probe_voltage_max']:g} V "
-                                         "(a dead band beyond it, or the spot does not follow the motor)")
-            self._set(t, "probe", "on")
-            self._fitA = self._level_window(t, p["probe_periods"] * self._period)
-            return self._pdir * v_next
-        # off: measure the rest position back at 0 V
-        self._fit.add(t, y)
-        if not self._fit.done(t):
-            return 0.0
-        if not self._window_ok(self._fit):
-            return self._fallback(t, "probe: too few PSD samples to measure the rest position")
-        restB, ph, _ = self._fit.solve()
-        self._stuck = True
-        dz = self._fit_deadzone()
-        v_last, rest_last = self._levels[-1]
-        self._deadzone = max(0.0, dz - p["deadzone_margin"])
-        self._identify((rest_last - restB) / (self._pdir * (v_last - dz)))
-        self._rest, self._ph, self._rest_t = restB, ph, self._fit.t_end
-        self._reason = "probe: the hub is stuck"
-        return self._after_rest(t)
-
-    def _level_window(self, t: float, length: float) -> _RestFit:
-        return _RestFit(self._lams, t + self.params["rest_settle"], t + length - 0.5 * self.dt)
-
-    def _fit_deadzone(self) -> float:
-        """Least squares ``pdir rest = c + G max(0, V - d)`` over the probe's levels; ``d`` (V) on a 1 mV grid.
-
-        ``d`` is kept below the second-last level (the two last levels moved the spot)."""
-        v = np.array([a for a, _ in self._levels])
-        r = self._pdir * np.array([b for _, b in self._levels])
-        best = (math.inf, 0.0)
-        for d in np.arange(0.0, v[-2] + 1e-9, 1e-3):
-            X = np.column_stack([np.ones_like(v), np.maximum(0.0, v - d)])
-            c, *_ = np.linalg.lstsq(X, r, rcond=None)
-            sse = float(np.sum((r - X @ c) ** 2))
-            if sse < best[0] - 1e-30 and c[1] > 0:
-                best = (sse, float(d))
-        return best[1]
-
-    def _window_ok(self, f: _RestFit | None) -> bool:
-        p = self.params
-        return f is not None and f.n_all > 0 and len(f.t) >= max(p["rest_min_samples"], p["rest_min_valid"] * f.n_all)
 
     def _identify(self, g0: float) -> None:
         """Stuck gain (m/V) measured by the probe -> presliding stiffness -> hold design."""
@@ -1234,9 +1106,8 @@ class FineController:
         self._g0 = self._dc_gain(self.hold_design)
         self._tol_land = min(self.params["land_tolerance"], self.params["land_fraction"] * self._g0 * self.hold_clamp)
 
-    # -- micro-steps -----------------------------------------------------------------
     def _after_rest(self, t: float) -> float:
-        """A rest measurement just finished: update the slip table, then land or plan a pair."""
+        """A rest measurement just finished: update the slip table, then land (hold) or plan a pair (step)."""
         p = self.params
         D = self.rig.D
         if self._rest_before is not None and self._pair_pred != 0.0:
@@ -1254,16 +1125,14 @@ class FineController:
         lam = self._lams[0]
         ring_now = abs(self._ph[0] * cmath.exp(lam * (t - self._rest_t)))
         if (abs(err) <= self._tol_land and ring_now <= p["ring_hold_tolerance"]) or self._pairs >= p["max_pairs"]:
-            return self._enter_hold(t)
+            return self._go(_Hold(self, t), t, self._last_y)
         plan = self._plan(t, err)
         if not plan:
-            return self._enter_hold(t)
-        self._pulses = plan
+            return self._go(_Hold(self, t), t, self._last_y)
         self._pairs += 1
         self._pairs_total += 1
         self._rest_before = self._rest
-        self._set(t, "step", "pair")
-        return self._do_step(t, self._last_y)
+        return self._go(_Step(self, t, pulses=plan), t, self._last_y)
 
     def _plan(self, t: float, err: float) -> list[tuple[float, float]]:
         """Slips for the rest error that also cancel the ringing.
@@ -1326,106 +1195,339 @@ class FineController:
         self._pair_pred = pred
         return pulses
 
-    def _do_step(self, t: float, y: float | None) -> float:
-        p = self.params
-        if self._phase == "unload":
-            # two ringing-neutral half steps of the base command down to zero
-            while self._unload and t >= self._unload[0][0] - 0.5 * self.dt:
-                self._u_base = self._unload.pop(0)[1]
-            if not self._unload:
-                self._set(t, "step", "measure")
-                self._fit = self._new_window(t + p["rest_settle"])
-            return self._u_base
-        if self._phase == "pair":
-            w = self.table.width
-            u = self._u_base
-            for tf, volts in self._pulses:
-                if tf - 0.5 * self.dt <= t < tf + w - 0.5 * self.dt:
-                    u += volts
-            t_end = max(tf for tf, _ in self._pulses) + w
-            if t >= t_end - 0.5 * self.dt:
-                self._set(t, "step", "measure")
-                self._fit = self._new_window(t + p["rest_settle"])
-            return u
-        # measure
-        self._fit.add(t, y)
-        if self._fit_enc is None and t >= self._fit.t_start - 0.5 * self.dt:
-            self._fit_enc = self._theta
-        if y is None and t - self._t_valid > p["step_lost_periods"] * self._period:
-            return self._fallback(t, "spot lost while micro-stepping")
-        if not self._fit.done(t):
-            return self._u_base
-        moved = self._fit_enc is not None and abs(self._theta - self._fit_enc) >= p["slip_counts"] * self.rig.encoder_resolution
-        if moved or not self._window_ok(self._fit):
+
+# ---------------------------------------------------------------------------------
+# the phases
+# ---------------------------------------------------------------------------------
+class _Phase:
+    """One phase of :class:`FineController`: its own state, the command each sample, its exits."""
+
+    mode = ""  # FineController.mode while in this phase (MODES)
+
+    def __init__(self, c: FineController, t: float, name: str = "") -> None:
+        self.c = c
+        self.t_enter = float(t)
+        self.name = name  # the sub-phase, FineController.status()['phase']
+        self.tp = float(t)  # when the sub-phase began
+
+    def _sub(self, t: float, name: str) -> None:
+        self.name, self.tp = name, float(t)
+
+    def step(self, t: float, y: float | None) -> float:  # pragma: no cover - every phase overrides it
+        raise NotImplementedError
+
+
+class _Idle(_Phase):
+    mode = "idle"
+
+    def step(self, t: float, y: float | None) -> float:
+        return 0.0
+
+
+class _Fallback(_Phase):
+    """0 V until the PSD has been valid for ``recover_time``, then a new hand-over (the slip table kept)."""
+
+    mode = "fallback"
+
+    def __init__(self, c: FineController, t: float) -> None:
+        super().__init__(c, t, "zero")
+
+    def step(self, t: float, y: float | None) -> float:
+        c = self.c
+        if c._n_valid * c.dt >= c.params["recover_time"]:
+            corr = c._slip_corr
+            c.start(t, 0.0, c._theta)
+            c._slip_corr = corr
+        return 0.0
+
+
+class _Probe(_Phase):
+    """Hand-over probe: ramp to 0 V, a quiet rest window, a staircase of probe levels, a rest window at 0 V.
+
+    The staircase climbs ``probe_voltage`` per level (towards the target)
+    until two successive levels have each moved the rest position by more
+    than ``probe_response_min``: an amplifier dead band shows as the levels
+    that move nothing. The rests against the levels' voltages fit
+    ``rest = c + G max(0, V - deadzone)``; the step back to 0 V (from the
+    last level's ``V - deadzone``) gives the stuck gain, hence ``k_p``.
+    Exits: a free hub (the encoder moved, or the spot ran) to :class:`_Free`;
+    a stuck hub, rest measured, to the landing decision; a lost spot to
+    :class:`_Fallback`.
+    """
+
+    mode = "probe"
+
+    def __init__(self, c: FineController, t: float) -> None:
+        super().__init__(c, t, "ramp")
+        self.enc_ref = c._theta
+        self.s_ref: float | None = None  # the quiet window's rest, and a bound on its ringing
+        self.s_ring = 0.0
+        self.levels: list[tuple[float, float]] = []  # (|V|, rest) per level, the quiet window first
+        self.pdir = 1.0
+        self.fit: _RestFit | None = None
+
+    def _window(self, t: float, length: float) -> _RestFit:
+        return _RestFit(self.c._lams, t + self.c.params["rest_settle"], t + length - 0.5 * self.c.dt)
+
+    def step(self, t: float, y: float | None) -> float:
+        c, p = self.c, self.c.params
+        el = t - self.tp
+        if y is None and c._lost(t):
+            return c._fallback(t, "spot left the PSD during the probe")
+        if self.name != "ramp" and c._moved(self.enc_ref):
+            return c._go(_Free(c, t, u_from=c._effective(c._u_prev), reason="probe: the hub moved (encoder)"), t, c._last_y)
+        if self.name == "ramp":
+            if el >= p["handover_ramp"] - 0.5 * c.dt:
+                # a hub still sliding at hand-over has stopped by now if it sticks:
+                # from here on, slip_counts of motion mean a free hub
+                self.enc_ref = c._theta
+                self._sub(t, "quiet")
+                self.fit = self._window(t, p["probe_quiet"])
+                return 0.0
+            return c._u0 * (1.0 - el / p["handover_ramp"])
+        if self.s_ref is not None and y is not None and abs(y - self.s_ref) > p["probe_free_threshold"] + self.s_ring:
+            # (a back-up for the encoder: beyond the quiet window's rest and ringing)
+            return c._go(_Free(c, t, u_from=c._effective(c._u_prev), reason="probe: the spot ran with the probe step"),
+                         t, c._last_y)
+        v_now = self.pdir * len(self.levels) * p["probe_voltage"] if self.name == "on" else 0.0
+        if self.name in ("quiet", "on"):
+            self.fit.add(t, y)
+            if not self.fit.done(t):
+                return v_now
+            if not c._window_ok(self.fit):
+                return c._fallback(t, "probe: too few PSD samples to measure the rest position")
+            rest, ph, _ = self.fit.solve()
+            if self.name == "quiet":
+                self.pdir = 1.0 if c._target >= rest else -1.0
+                self.s_ref, self.s_ring = rest, 2.0 * sum(abs(z) for z in ph)
+            self.levels.append((abs(v_now), rest))
+            moved = [self.pdir * (b[1] - a[1]) > p["probe_response_min"] for a, b in zip(self.levels, self.levels[1:])]
+            if len(moved) >= 2 and moved[-1] and moved[-2]:
+                self._sub(t, "off")
+                self.fit = c._new_window(t + p["rest_settle"])
+                return 0.0
+            v_next = len(self.levels) * p["probe_voltage"]
+            if v_next > p["probe_voltage_max"] + 1e-9:
+                return c._fallback(t, f"probe: no response up to {p['probe_voltage_max']:g} V "
+                                      "(a dead band beyond it, or the spot does not follow the motor)")
+            self._sub(t, "on")
+            self.fit = self._window(t, p["probe_periods"] * c._period)
+            return self.pdir * v_next
+        # off: measure the rest position back at 0 V
+        self.fit.add(t, y)
+        if not self.fit.done(t):
+            return 0.0
+        if not c._window_ok(self.fit):
+            return c._fallback(t, "probe: too few PSD samples to measure the rest position")
+        rest_b, ph, _ = self.fit.solve()
+        c._stuck = True
+        dz = self._fit_deadzone()
+        v_last, rest_last = self.levels[-1]
+        c._deadzone = max(0.0, dz - p["deadzone_margin"])
+        c._identify((rest_last - rest_b) / (self.pdir * (v_last - dz)))
+        c._rest, c._ph, c._rest_t = rest_b, ph, self.fit.t_end
+        c._reason = "probe: the hub is stuck"
+        return c._after_rest(t)
+
+    def _fit_deadzone(self) -> float:
+        """Least squares ``pdir rest = c + G max(0, V - d)`` over the probe's levels; ``d`` (V) on a 1 mV grid.
+
+        ``d`` is kept below the second-last level (the two last levels moved the spot)."""
+        v = np.array([a for a, _ in self.levels])
+        r = self.pdir * np.array([b for _, b in self.levels])
+        best = (math.inf, 0.0)
+        for d in np.arange(0.0, v[-2] + 1e-9, 1e-3):
+            X = np.column_stack([np.ones_like(v), np.maximum(0.0, v - d)])
+            coef, *_ = np.linalg.lstsq(X, r, rcond=None)
+            sse = float(np.sum((r - X @ coef) ** 2))
+            if sse < best[0] - 1e-30 and coef[1] > 0:
+                best = (sse, float(d))
+        return best[1]
+
+
+class _Rest(_Phase):
+    """A rest window at the steady command: measure the rest position and the ringing, then decide.
+
+    Measured again when the hub was still sliding (the encoder moved) or the
+    ringing took the spot off the PSD. Exits: the landing decision
+    (:meth:`FineController._after_rest`), or :class:`_Fallback` when the
+    spot stays lost for ``step_lost_periods``.
+    """
+
+    mode = "step"
+
+    def __init__(self, c: FineController, t: float) -> None:
+        super().__init__(c, t, "measure")
+        self.fit = c._new_window(t + c.params["rest_settle"])
+        self.fit_enc: float | None = None
+
+    def step(self, t: float, y: float | None) -> float:
+        c, p = self.c, self.c.params
+        self.fit.add(t, y)
+        if self.fit_enc is None and t >= self.fit.t_start - 0.5 * c.dt:
+            self.fit_enc = c._theta
+        if y is None and t - c._t_valid > p["step_lost_periods"] * c._period:
+            return c._fallback(t, "spot lost while micro-stepping")
+        if not self.fit.done(t):
+            return c._u_base
+        if (self.fit_enc is not None and c._moved(self.fit_enc)) or not c._window_ok(self.fit):
             # the hub was still sliding, or ringing took the spot off the PSD: measure again
-            self._fit = self._new_window(t + self.dt)
-            return self._u_base
-        self._rest, self._ph, _ = self._fit.solve()
-        self._rest_t = self._fit.t_end
-        return self._after_rest(t)
+            self.fit = c._new_window(t + c.dt)
+            self.fit_enc = None
+            return c._u_base
+        c._rest, c._ph, _ = self.fit.solve()
+        c._rest_t = self.fit.t_end
+        return c._after_rest(t)
 
-    # -- hold --------------------------------------------------------------------------
-    def _enter_hold(self, t: float) -> float:
-        d = self.hold_design
-        lq = _Lqg(d, self.hold_clamp)
-        xs = d.steady_state(self._u_base)
+
+class _Step(_Phase):
+    """Micro-steps: a pair of short pulses on the steady command (``pulses``), or the steady command
+    unloaded to zero in two ringing-neutral half steps (``unload``); then a :class:`_Rest` window."""
+
+    mode = "step"
+
+    def __init__(self, c: FineController, t: float, pulses: list[tuple[float, float]] | None = None,
+                 unload: list[tuple[float, float]] | None = None) -> None:
+        super().__init__(c, t, "unload" if unload is not None else "pair")
+        self.pulses = pulses or []
+        self.unload = unload or []
+
+    def step(self, t: float, y: float | None) -> float:
+        c = self.c
+        if self.name == "unload":
+            while self.unload and t >= self.unload[0][0] - 0.5 * c.dt:
+                c._u_base = self.unload.pop(0)[1]
+            if not self.unload:
+                c._state = _Rest(c, t)
+            return c._u_base
+        w = c.table.width
+        u = c._u_base
+        for tf, volts in self.pulses:
+            if tf - 0.5 * c.dt <= t < tf + w - 0.5 * c.dt:
+                u += volts
+        t_end = max(tf for tf, _ in self.pulses) + w
+        if t >= t_end - 0.5 * c.dt:
+            c._state = _Rest(c, t)
+        return u
+
+
+class _Hold(_Phase):
+    """Stuck-hub LQG hold on the identified presliding spring, within ``hold_clamp``.
+
+    Exits: a slip (encoder, or the filtered spot error beyond ``hold_runoff``)
+    to a :class:`_Rest` window at 0 V; on the clamp with the spot off target
+    for ``hold_clamp_time``, the command unloaded (:class:`_Step`) and a new
+    rest; a lost spot to :class:`_Fallback`.
+    """
+
+    mode = "hold"
+
+    def __init__(self, c: FineController, t: float) -> None:
+        super().__init__(c, t, "lqg")
+        d = c.hold_design
+        lq = _Lqg(d, c.hold_clamp)
+        xs = d.steady_state(c._u_base)
         x = xs.copy()
-        for (lam, v, cv), P in zip(d.modes, self._ph):
-            Pt = P * cmath.exp(lam * (t - self._rest_t))
+        for (lam, v, cv), P in zip(d.modes, c._ph):
+            Pt = P * cmath.exp(lam * (t - c._rest_t))
             x += np.real(Pt * v / cv)
-        lq.set_estimate(x, self._rest - float((d.C @ xs)[0]))
-        lq.bumpless(self._u_base)
-        self._lqg = lq
-        self._enc_ref = self._theta
-        self._err_f = self._rest - self._target
-        self._err_slow = self._err_f
-        self._v_slow = self._u_base
-        self._clamp_timer = 0.0
-        self._hold_since = t
-        self._pairs = 0
-        self._set(t, "hold", "lqg")
-        return self._do_hold(t, self._last_y, first=True)
+        lq.set_estimate(x, c._rest - float((d.C @ xs)[0]))
+        lq.bumpless(c._u_base)
+        self.lqg = lq
+        self.enc_ref = c._theta
+        self.err_f = c._rest - c._target
+        self.err_slow = self.err_f
+        self.v_slow = c._u_base
+        self.clamp_timer = 0.0
+        self.first = True
+        c._pairs = 0
 
-    def _do_hold(self, t: float, y: float | None, first: bool = False) -> float:
-        p = self.params
-        lq = self._lqg
-        if not first:
-            lq.time_update(self._u_last)
+    def step(self, t: float, y: float | None) -> float:
+        c, p = self.c, self.c.params
+        lq = self.lqg
+        if not self.first:
+            lq.time_update(c._u_last)
+        self.first = False
         lq.measure(y)
-        if y is None and self._lost(t):
-            return self._fallback(t, "spot left the PSD while holding")
-        e = None if y is None else y - self._target
-        a = self.dt / p["hold_error_filter"]
+        if y is None and c._lost(t):
+            return c._fallback(t, "spot left the PSD while holding")
+        e = None if y is None else y - c._target
         if e is not None:
-            self._err_f += a * (e - self._err_f)
-        slipped = abs(self._theta - self._enc_ref) >= p["slip_counts"] * self.rig.encoder_resolution
-        if slipped or abs(self._err_f) > p["hold_runoff"]:
+            self.err_f += c.dt / p["hold_error_filter"] * (e - self.err_f)
+        slipped = c._moved(self.enc_ref)
+        if slipped or abs(self.err_f) > p["hold_runoff"]:
             # the hub slipped: stop pushing, measure where it came to rest, step again
-            self._reason = "hold: the hub slipped (" + ("encoder" if slipped else "spot ran off") + ")"
-            self._u_base = 0.0
-            self._lqg = None
-            self._hold_since = None
-            self._set(t, "step", "measure")
-            self._fit = self._new_window(t + p["rest_settle"])
+            c._reason = "hold: the hub slipped (" + ("encoder" if slipped else "spot ran off") + ")"
+            c._u_base = 0.0
+            c._state = _Rest(c, t)
             return 0.0
         u = lq.control(e)
         # on the clamp with the spot off target, both averaged over a ringing period
-        b = self.dt / self._period
-        self._v_slow += b * (lq.v_raw - self._v_slow)
+        b = c.dt / c._period
+        self.v_slow += b * (lq.v_raw - self.v_slow)
         if e is not None:
-            self._err_slow += b * (e - self._err_slow)
-        if abs(self._v_slow) >= p["hold_clamp_share"] * self.hold_clamp and abs(self._err_slow) > self._tol_land:
-            self._clamp_timer += self.dt
+            self.err_slow += b * (e - self.err_slow)
+        if abs(self.v_slow) >= p["hold_clamp_share"] * c.hold_clamp and abs(self.err_slow) > c._tol_land:
+            self.clamp_timer += c.dt
         else:
-            self._clamp_timer = 0.0
-        if self._clamp_timer >= p["hold_clamp_time"]:
-            self._reason = "hold: on the clamp with the spot off target"
-            u0 = u
-            h = 0.5 * self._period
-            self._u_base = u0
-            self._unload = [(t, 0.5 * u0), (t + h, 0.0)]
-            self._lqg = None
-            self._hold_since = None
-            self._set(t, "step", "unload")
-            return self._do_step(t, y)
+            self.clamp_timer = 0.0
+        if self.clamp_timer >= p["hold_clamp_time"]:
+            c._reason = "hold: on the clamp with the spot off target"
+            h = 0.5 * c._period
+            c._u_base = u
+            return c._go(_Step(c, t, unload=[(t, 0.5 * u), (t + h, 0.0)]), t, y)
+        return u
+
+
+class _Free(_Phase):
+    """Free-hub LQG (the nominal model): a hub that does not stick, or the nominal design's only law.
+
+    ``waiting``: the nominal design's start, holding the applied command until
+    a first PSD reading primes the estimator. Otherwise the applied command
+    ``u_from`` is blended into the LQG's over ``handover_ramp``. Exits: a lost
+    spot or a runaway (``runaway_counts``) to :class:`_Fallback`.
+    """
+
+    mode = "free"
+
+    def __init__(self, c: FineController, t: float, u_from: float = 0.0, reason: str = "", waiting: bool = False) -> None:
+        super().__init__(c, t, "wait" if waiting else "lqg")
+        self.lqg: _Lqg | None = None  # engaged: the controller's free-hub LQG
+        self.blend: tuple[float, float] | None = None
+        self.enc_ref = c._theta
+        if not waiting:
+            self._engage(t, u_from, reason)
+
+    def _engage(self, t: float, u_from: float, reason: str) -> None:
+        c = self.c
+        c._stuck = False if c.spring else None  # the nominal design never asks
+        c._reason = reason
+        # the LQG starts from its own equilibrium (a free hub needs no steady
+        # command); the applied command is blended into it over handover_ramp
+        c._free.bumpless(0.0, integrator=False)
+        self.lqg = c._free
+        self.blend = (t, u_from)
+        self.enc_ref = c._theta
+        self._sub(t, "lqg")
+
+    def step(self, t: float, y: float | None) -> float:
+        c, p = self.c, self.c.params
+        if self.name == "wait":  # nominal design: waiting for a first PSD sample
+            if not c._free_primed:
+                if c._lost(t) and t - c._t0 > p["lost_time"]:
+                    return c._fallback(t, "no PSD reading at hand-over")
+                return c._u0
+            self._engage(t, c._u0, "nominal design: free-hub LQG")
+            y = c._last_y
+        if y is None and c._lost(t):
+            return c._fallback(t, "spot left the PSD (free hub)")
+        if abs(c._theta - self.enc_ref) >= p["runaway_counts"] * c.rig.encoder_resolution:
+            return c._fallback(t, "hub ran away (encoder)")
+        u = c._free.control(None if y is None else y - c._target)
+        if self.blend is not None:
+            w = 1.0 - (t - self.blend[0]) / p["handover_ramp"]
+            if w <= 0.0:
+                self.blend = None
+            else:
+                u = w * self.blend[1] + (1.0 - w) * u
         return u
