@@ -147,6 +147,31 @@ def _cmd_gap_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_resim(args: argparse.Namespace) -> int:
+    import json
+
+    from .runtime.resim import resim
+    from .runtime.sim import print_progress
+
+    doc = resim(args.bag, model=args.model, sets=_parse_sets(args.set), out=args.out, overwrite=args.overwrite,
+                plot=args.plot, progress=None if args.quiet else print_progress)
+    if args.json:
+        from pathlib import Path
+
+        Path(args.json).write_text(json.dumps(doc, indent=2))
+    if not args.quiet:
+        f = lambda v, s=1.0, u="": "never" if v is None else f"{v * s:.3f}{u}"  # noqa: E731
+        print(f"resim of {args.bag} on the {doc['model']} model (start {doc['start']['initial_angle']:+.4f} rad, "
+              f"{doc['start']['duration']:.1f} s)")
+        print(f"{'':22s} {'recorded':>12s} {'re-simulated':>14s}   (PSD readings)")
+        for k, s, u in (("captured_at", 1, " s"), ("in_spec_at", 1, " s"), ("hold_rms_m", 1e6, " um"), ("hold_max_m", 1e6, " um")):
+            print(f"{k:22s} {f(doc['recorded'][k], s, u):>12s} {f(doc['resimulated'][k], s, u):>14s}")
+        d = doc["trace_rms_difference_m"]
+        print(f"spot traces differ by {f(d, 1e6, ' um')} RMS over {doc['trace_compared_samples']} samples on the PSD")
+        print(f"bag {doc['out']}" + (f"; plot {args.plot}" if args.plot else ""))
+    return 0
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from .runtime.replay import replay
 
@@ -261,6 +286,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
     r.add_argument("--json", default=None, metavar="FILE", help="write the comparison as JSON")
     r.set_defaults(func=_cmd_replay)
+
+    rs = sub.add_parser("resim", help="re-simulate a bag's run closed loop on a model, with other parameters")
+    rs.add_argument("bag", help="the recorded run (a hubbeam sim or ros2 bag record bag)")
+    rs.add_argument("--model", default=None, metavar="FILE",
+                    help="the rig model: a hubbeam diagnose --save-model file (default: the nominal model)")
+    rs.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", help="a node parameter (repeatable)")
+    rs.add_argument("--out", default="bags/resim", metavar="BAGDIR", help="the re-simulated bag (default bags/resim)")
+    rs.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
+    rs.add_argument("--plot", default=None, metavar="PNG", help="plot the recorded and re-simulated spot")
+    rs.add_argument("--json", default=None, metavar="FILE", help="write the comparison as JSON")
+    rs.add_argument("--quiet", action="store_true")
+    rs.set_defaults(func=_cmd_resim)
 
     dg = sub.add_parser("diagnose", help="locate the sim-to-real gap in a bag, name the effect, measure the shrink")
     dg.add_argument("real_bag", metavar="REAL_BAG", help="bag to diagnose (the candidates are fitted on it)")

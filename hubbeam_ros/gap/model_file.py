@@ -33,7 +33,7 @@ from ..rig.friction import NominalFriction, SpringStiction
 from ..rig.params import Rig, load_rig
 from .model import ModelSpec, nominal_spec
 
-__all__ = ["save_model", "load_model", "model_document", "FORMAT"]
+__all__ = ["save_model", "load_model", "model_document", "model_plant", "nominal_plant", "FORMAT"]
 
 FORMAT = "hubbeam-model/1"
 
@@ -85,3 +85,25 @@ def load_model(path: str | Path, rig: Rig | None = None) -> ModelSpec:
         n_modes=int(doc.get("n_modes", 2)),
         label=str(doc.get("effect", "model")),
     )
+
+
+def model_plant(path: str | Path, rig: Rig | None = None):
+    """A plant (:class:`~hubbeam_ros.rig.plant.HubBeamPlant`) that simulates a ``--save-model`` file:
+    its rig overrides, friction law, effects and modes, first-order line of sight (the model the
+    diagnosis fitted, not the stand-in). ``hubbeam resim`` and plant_sim's ``model_file`` use it."""
+    from ..rig.plant import HubBeamPlant
+
+    doc = yaml.safe_load(Path(path).read_text())
+    spec = load_model(path, rig)
+    effects = {k: float(v) for k, v in (doc.get("effects") or {}).items()}
+    return HubBeamPlant(spec.rig, n_modes=spec.n_modes, friction=spec.friction_law, geometry="first_order",
+                        effects=effects)
+
+
+def nominal_plant(rig, seed: int = 0):
+    """Plant factory (``FACTORY(rig: dict, seed)``) of the nominal model: 2 modes per beam, the
+    datasheet's sliding friction law, first-order line of sight (what the controllers are designed on)."""
+    from ..rig.plant import HubBeamPlant
+
+    r = rig if isinstance(rig, Rig) else load_rig(rig)
+    return HubBeamPlant(r, n_modes=2, geometry="first_order")

@@ -51,6 +51,8 @@ from .base import NodeComponent, Port, Publish, QOS_RELIABLE, QOS_SENSOR, rig_fo
 
 PARAMS = (
     ParamSpec("plant", "str", "plant factory MODULE:FACTORY, called as FACTORY(rig: dict, seed: int)", read_only=True),
+    ParamSpec("model_file", "str", "a hubbeam-model/1 file (hubbeam diagnose --save-model): simulate that model "
+              "instead of the plant factory; empty: the factory", read_only=True),
     ParamSpec("seed", "int", "seed passed to the plant factory", low=0, read_only=True),
     ParamSpec("initial_angle", "float", "hub angle at start, beams straight, at rest", low=-3.2, high=3.2, read_only=True, unit="rad"),
     ParamSpec("lockstep", "bool", "be the clock (/clock) and wait for each sample's command (simulation across processes)", read_only=True),
@@ -86,6 +88,8 @@ class PlantSim(NodeComponent):
         if self.params["physics"] not in ("inline", "process"):
             raise ParameterError(f"plant_sim: physics {self.params['physics']!r} is neither 'inline' nor 'process'")
         if self.params["physics"] == "process":
+            if self.params["model_file"]:
+                raise ParameterError("plant_sim: model_file runs the model inline; set physics 'inline'")
             if self.lockstep:
                 raise ParameterError("plant_sim: physics 'process' runs on its own clock, in real time; "
                                      "lock-step needs physics 'inline'")
@@ -95,8 +99,13 @@ class PlantSim(NodeComponent):
             self.physics = open_hardware(spec, self.rig.to_dict(), "source")
             self.last_counter: int | None = None
             return
-        factory = load_factory(self.params["plant"], "plant")
-        self.plant = factory(self.rig.to_dict(), int(self.params["seed"]))
+        if self.params["model_file"]:
+            from ..gap.model_file import model_plant
+
+            self.plant = model_plant(self.params["model_file"], self.rig)
+        else:
+            factory = load_factory(self.params["plant"], "plant")
+            self.plant = factory(self.rig.to_dict(), int(self.params["seed"]))
         missing = [m for m in _REQUIRED if not callable(getattr(self.plant, m, None))]
         if missing:
             raise PluginError(f"plant {self.params['plant']} returned an object without {', '.join(missing)}() (see the plant plug-in contract)")

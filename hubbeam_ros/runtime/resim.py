@@ -1,0 +1,147 @@
+"""``hubbeam resim BAG``: the run in a bag, re-simulated closed loop, with other parameters if asked.
+
+``hubbeam replay`` feeds a bag's recorded inputs through one node, open loop: the plant does not
+answer. Here the whole graph runs again on the embedded runtime against a *model* of the rig (the
+nominal one, or the file ``hubbeam diagnose --save-model`` wrote, ``--model``), so that new gains
+act on a plant that answers them:
+
+- from the bag: the start (the hub angle of the first encoder reading, beams at rest; a simulated
+  run's ``plant/truth`` where the bag has it: the encoder's count is 73 urad), the length,
+  the target (``pointing/status``) and how the pointing began (the supervisor's first start request;
+  only ``autostart`` runs are re-simulated yet: a bag whose pointing began with an operator's
+  ``point`` call says so and stops, exit 2);
+- not from the bag yet: the sensor noise (the rig's datasheet levels are used) and the operator's
+  later service calls.
+
+Scored the same way for both runs, on what a bench bag has: the PSD's readings (in range) as the
+spot, over the last ``hold_window`` of the run: time to spec, hold RMS and max; and the RMS of the
+difference of the two spot traces where both are on the PSD. ``--plot`` draws both traces.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..errors import HubbeamError
+
+__all__ = ["resim", "ResimError", "bag_start"]
+
+
+class ResimError(HubbeamError):
+    """The bag cannot be re-simulated (what is missing, what to do)."""
+
+
+def bag_start(bag: Any) -> dict[str, Any]:
+    """What the re-simulation takes from a bag (``read_bag``): start angle, length, target, how it began."""
+    enc = bag["encoder"]
+    if len(enc) == 0:
+        raise ResimError(f"{bag.path}: no encoder readings: the start angle is unknown")
+    out = {"initial_angle": float(enc["position"][0]), "angle_from": "encoder",
+           "duration": float(enc.t[-1] - enc.t[0] + bag_period(enc)),
+           "target_x": 0.0, "start": "autostart", "t0_ns": int(enc.stamp_ns[0])}
+    if "plant/truth" in bag and len(bag["plant/truth"]):  # a simulated run's bag: the exact start
+        out["initial_angle"], out["angle_from"] = float(bag["plant/truth"]["hub_angle"][0]), "plant/truth"
+    if "pointing/status" in bag and len(bag["pointing/status"]):
+        tx = bag["pointing/status"]["target_x"]
+        out["target_x"] = float(tx[np.isfinite(tx)][0]) if np.isfinite(tx).any() else 0.0
+    if "pointing/stage_request" in bag and len(bag["pointing/stage_request"]):
+        req = bag["pointing/stage_request"]
+        first = [i for i, (a, s) in enumerate(zip(req["action"], req["stage"])) if a == "start" and s == "coarse"]
+        if first:
+            reason = str(req["reason"][first[0]])
+            out["start"] = "autostart" if reason == "autostart" else f"{reason} at {req.t[first[0]]:.3f} s"
+    return out
+
+
+def bag_period(topic: Any) -> float:
+    t = np.asarray(topic.t)
+    return float(np.median(np.diff(t))) if t.size > 1 else 1e-3
+
+
+def _psd_score(bag: Any, rig: Any, target_x: float) -> dict[str, Any]:
+    psd = bag["psd"]
+    t = np.asarray(psd.t, dtype=float)
+    x = np.where(np.asarray(psd["in_range"], dtype=bool), np.asarray(psd["x"], dtype=float), np.nan)
+    err = np.abs(x - target_x)
+    ok = np.isfinite(err) & (err <= rig.fine_bound)
+    bad = np.flatnonzero(~ok)
+    in_spec = None if (bad.size and bad[-1] == len(ok) - 1) else (float(t[bad[-1] + 1]) if bad.size else float(t[0]))
+    tail = err[t >= t[-1] - rig.hold_window]
+    tail = tail[np.isfinite(tail)]
+    return {"t": t, "x": x, "in_spec_at": in_spec,
+            "hold_rms_m": float(np.sqrt(np.mean(tail**2))) if tail.size else None,
+            "hold_max_m": float(tail.max()) if tail.size else None,
+            "captured_at": float(t[np.flatnonzero(np.isfinite(x))[0]]) if np.isfinite(x).any() else None}
+
+
+def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mapping[str, Mapping[str, Any]] | None = None,
+          out: str | Path | None = None, overwrite: bool = False, plot: str | Path | None = None,
+          progress: Any = None) -> dict[str, Any]:
+    """Re-simulate the run in ``bag_path``; returns the recorded and re-simulated figures side by side."""
+    from ..rig import load_rig
+    from .bag import read_bag
+    from .sim import run_sim
+
+    if out is None:
+        raise ResimError("resim needs an output bag (--out): the re-simulated run is scored like the recorded one")
+    rec = read_bag(bag_path, topics=["encoder", "psd"])  # what every pointing bag has (a clear error if not)
+    optional = [t for t in ("pointing/status", "pointing/stage_request", "plant/truth") if rec.resolve(t) in rec.available]
+    if optional:
+        rec.topics.update(read_bag(bag_path, topics=optional).topics)
+    st = bag_start(rec)
+    if st["start"] != "autostart":
+        raise ResimError(f"{bag_path}: the pointing began with '{st['start']}'; re-simulating an operator's "
+                         "service calls is not done yet (only runs that autostart, as hubbeam sim's)")
+    if model is not None and not Path(model).is_file():
+        raise ResimError(f"--model {model}: no such file (write one with hubbeam diagnose BAG --save-model FILE)")
+    ov: dict[str, dict[str, Any]] = {"plant_sim": {"model_file": str(Path(model).resolve()) if model else ""}}
+    if not model:
+        ov["plant_sim"]["plant"] = "hubbeam_ros.gap.model_file:nominal_plant"
+    for node, vals in (sets or {}).items():
+        ov.setdefault(node, {}).update(vals)
+    rig = load_rig()
+    res = run_sim(seed=0, duration=st["duration"], initial_angle=st["initial_angle"], out=out, overwrite=overwrite,
+                  node_overrides=ov, progress=progress)
+    new = read_bag(out, topics=["psd"])
+    a, b = _psd_score(rec, rig, st["target_x"]), _psd_score(new, rig, st["target_x"])
+    # the two traces on a common time base (the recorded stamps relative to the run's start)
+    ta = a["t"] - a["t"][0]
+    tb = b["t"] - b["t"][0]
+    xb = np.interp(ta, tb, np.nan_to_num(b["x"], nan=np.inf), left=np.nan, right=np.nan)
+    both = np.isfinite(a["x"]) & np.isfinite(xb)
+    diff = float(np.sqrt(np.mean((a["x"][both] - xb[both]) ** 2))) if both.any() else None
+    keys = ("captured_at", "in_spec_at", "hold_rms_m", "hold_max_m")
+    doc = {"bag": str(bag_path), "model": str(model) if model else "nominal", "start": st,
+           "recorded": {k: a[k] for k in keys}, "resimulated": {k: b[k] for k in keys},
+           "resimulated_true_spot": {k: res.summary.get(k) for k in keys + ("final_phase",)},
+           "trace_rms_difference_m": diff, "trace_compared_samples": int(both.sum()), "out": str(out),
+           "sets": {k: dict(v) for k, v in (sets or {}).items()}}
+    if plot:
+        _plot(plot, ta, a["x"], tb, b["x"], rig, doc)
+    return doc
+
+
+def _plot(path: str | Path, ta, xa, tb, xb, rig, doc) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    ax.semilogy(ta, np.abs(xa), lw=0.8, label="recorded (PSD)")
+    ax.semilogy(tb, np.abs(xb), lw=0.8, label=f"re-simulated, {doc['model']} model (PSD)")
+    ax.axhline(rig.fine_bound, color="k", ls="--", lw=0.7, label="50 um")
+    ax.set_xlabel("time since the first sample, s")
+    ax.set_ylabel("|spot| on the PSD, m")
+    d = doc["trace_rms_difference_m"]
+    ax.set_title(f"hubbeam resim {Path(doc['bag']).name}: trace RMS difference "
+                 f"{'n/a' if d is None else f'{d * 1e6:.1f} um'}")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+

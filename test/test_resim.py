@@ -1,0 +1,72 @@
+"""``hubbeam resim``: a bag's run re-simulated closed loop on a model (hubbeam_ros/runtime/resim.py).
+
+The reference is a run recorded by ``hubbeam sim`` on the nominal model's plant (the plug-in
+``hubbeam_ros.gap.model_file:nominal_plant``): re-simulated on the nominal model with the same
+parameters, the run must come back sample for sample; with another parameter, the plant must answer
+the new commands (the spot goes where the new target says).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from hubbeam_ros.rig import load_rig
+from hubbeam_ros.rig.friction import SpringStiction
+from hubbeam_ros.runtime.bag import read_bag
+from hubbeam_ros.runtime.resim import resim
+from hubbeam_ros.runtime.sim import run_sim
+
+RIG = load_rig()
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    out = tmp_path_factory.mktemp("resim") / "rec"
+    run_sim(seed=0, duration=12.0, initial_angle=0.25, plant="hubbeam_ros.gap.model_file:nominal_plant", out=out)
+    return out
+
+
+def test_unchanged_parameters_on_the_recorded_model_repeat_the_run(recorded, tmp_path):
+    doc = resim(recorded, out=tmp_path / "re")
+    assert doc["start"]["initial_angle"] == 0.25 and doc["start"]["angle_from"] == "plant/truth"
+    assert doc["start"]["duration"] == pytest.approx(12.0)
+    assert doc["trace_compared_samples"] > 9000 and doc["trace_rms_difference_m"] == 0.0
+    assert doc["resimulated"] == doc["recorded"]
+
+
+def test_a_changed_parameter_acts_on_a_plant_that_answers(recorded, tmp_path):
+    # a new target, 0.1 mm (the supervisor sends it with its start requests): the re-simulated spot
+    # holds there, the recorded one at 0
+    doc = resim(recorded, out=tmp_path / "re", sets={"supervisor": {"target_x": 1e-4}})
+    psd = read_bag(tmp_path / "re", topics=["psd"])["psd"]
+    t, x, ok = psd.t, psd["x"], psd["in_range"]
+    tail = x[(t > t[-1] - 2.0) & ok]
+    assert abs(float(np.mean(tail)) - 1e-4) < 5e-6
+    assert doc["trace_rms_difference_m"] > 5e-5  # the traces part
+
+
+def test_the_diagnosed_model_file_becomes_the_plant(tmp_path):
+    from hubbeam_ros.gap.model_file import model_plant
+
+    f = tmp_path / "m.yaml"
+    f.write_text(yaml.safe_dump({
+        "format": "hubbeam-model/1", "effect": "hub_stiction", "rig_overrides": {},
+        "friction": {"law": "spring", "k_p": 5000.0, "breakaway": 0.06, "coulomb": 0.05, "viscous": 0.01, "damping": 3.0},
+        "effects": {"motor_gain": 1.1, "deadzone": 0.0, "input_delay": 0.0, "strain_gain": 1.0, "psd_tilt": 0.0},
+        "n_modes": 2}))
+    p = model_plant(f)
+    assert isinstance(p.friction, SpringStiction) and p.friction.k_p == 5000.0 and p.friction.breakaway == 0.06
+    assert p.effects["motor_gain"] == 1.1 and p.model.n_modes == 2
+
+
+def test_resim_errors_name_what_is_wrong_and_exit_2(recorded, tmp_path):
+    for args, says in ((["/no/such/bag"], "does not exist"),
+                       ([str(recorded), "--model", str(tmp_path / "none.yaml")], "no such file")):
+        r = subprocess.run([sys.executable, "-m", "hubbeam_ros.cli", "resim", *args, "--out", str(tmp_path / "o"),
+                            "--quiet"], capture_output=True, text=True)
+        assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr, r.stderr
