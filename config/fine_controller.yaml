@@ -35,6 +35,7 @@
     step_lost_periods: 2.0        # stuck-beam periods without a valid PSD reading while stepping: fall back
     ring_tolerance: 5.0e-6        # m
     ring_hold_tolerance: 3.0e-5   # m
+    pair_shrink: 0.7              # a pair must leave at most 70 % of its rest error (or of the ringing alone), else hold within reach
     pulse_slip_max: 1.5e-4        # rad
     land_tolerance: 3.0e-5        # m
     land_fraction: 0.5            # of the hold range G0 * clamp

@@ -299,6 +299,26 @@ def test_probe_finds_an_amplifier_dead_band_and_the_stage_holds_through_it(case,
     assert np.abs(r["spot"][-2000:]).max() < 25e-6
 
 
+@pytest.mark.parametrize("case, fr, duration, by", [("nominal", {"breakaway_ratio": 1.35, "presliding": 9e-6}, 15.0, 10.0),
+                                                     ("stiff", STIFF, 15.0, 10.0), ("soft", SOFT, 25.0, 22.0)])
+def test_reaches_and_holds_on_the_elastic_plastic_spring_law(case, fr, duration, by):
+    # the project's own presliding model as the plant (SpringStiction: linear up to break-away, then
+    # Coulomb; at re-stick the spring stays loaded and springs back by coulomb / k_p: ~270 um of spot
+    # on the soft spring, ~67 um on the nominal one). Small pulses do not break away and a slip ends
+    # sprung back, so pairs may not shrink the error: the hold LQG takes over within its reach.
+    # (Before the pair_shrink rule the nominal and soft springs hunted at 185 and 497 um.)
+    from hubbeam_ros.rig.friction import SpringStiction
+    from hubbeam_ros.rig.plant import HubBeamPlant
+
+    m = HubBeamModel(RIG, 5)
+    br = fr["breakaway_ratio"] * RIG.coulomb
+    plant = HubBeamPlant(RIG, model=m, friction=SpringStiction.from_rig(RIG, m.J_total, k_p=br / fr["presliding"],
+                                                                          breakaway=br), geometry="exact")
+    r = run_fine(plant, FineController(RIG), 4e-3 / RIG.D, duration)
+    assert r["in_spec_at"] is not None and r["in_spec_at"] < by, (case, r["status"])
+    assert np.abs(r["spot"][-2000:]).max() < 25e-6
+
+
 def test_probe_finds_a_free_hub(runs):
     # a free hub moves millimetres (encoder counts) under the same probe: classified free,
     # and the free-hub LQG holds it

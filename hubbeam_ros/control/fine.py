@@ -161,6 +161,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("step_lost_periods", "float", "Micro-stepping: spot invalid for this many stuck-beam periods falls back", 0.1, 20.0),
     ParamSpec("ring_tolerance", "float", "1 Hz ringing amplitude below which a pair ignores it", 0.0, 1e-3, unit="m"),
     ParamSpec("ring_hold_tolerance", "float", "1 Hz ringing amplitude the hold LQG is left to damp (no pair fired for it alone)", 0.0, 1e-3, unit="m"),
+    ParamSpec("pair_shrink", "float", "A pair must leave at most this share of what it was fired for (the rest error, or the ringing alone); else the hold LQG takes over where it can reach", 0.05, 2.0),
     ParamSpec("pulse_slip_max", "float", "Largest slip asked of one pulse (larger moves take more pairs; a big slip's neighbour slips less alike)", 1e-7, 1e-2, unit="rad"),
     ParamSpec("land_tolerance", "float", "Rest error accepted for holding, at most", 1e-6, 5e-4, unit="m"),
     ParamSpec("land_fraction", "float", "Rest error accepted for holding, as a fraction of the hold range G0 * clamp", 0.01, 1.0),
@@ -1014,6 +1015,7 @@ class FineController:
         self._pairs = 0  # in this stepping episode
         self._pairs_total = 0
         self._last_slip: float | None = None
+        self._before: tuple[float, float] | None = None  # (rest error, ringing) before the pair in flight
         self._rest_before: float | None = None  # the rest before the pair in flight, and its predicted slip
         self._pair_pred = 0.0
         # the free-hub LQG, also a background estimator while probing
@@ -1124,11 +1126,21 @@ class FineController:
         err = self._target - self._rest
         lam = self._lams[0]
         ring_now = abs(self._ph[0] * cmath.exp(lam * (t - self._rest_t)))
-        if (abs(err) <= self._tol_land and ring_now <= p["ring_hold_tolerance"]) or self._pairs >= p["max_pairs"]:
+        landed = abs(err) <= self._tol_land
+        # a pair that did not shrink what it was fired for (the friction law does not slip or ring as
+        # the slip table says: a soft elastic-plastic spring springs back, small pulses do not break
+        # away): the hold LQG takes the rest, when the rest error is within its reach
+        shrink = p["pair_shrink"]
+        futile = self._before is not None and (
+            (landed and ring_now > shrink * self._before[1])
+            or (not landed and abs(err) > shrink * abs(self._before[0]) and abs(err) <= self._g0 * self.hold_clamp))
+        self._before = None
+        if (landed and ring_now <= p["ring_hold_tolerance"]) or futile or self._pairs >= p["max_pairs"]:
             return self._go(_Hold(self, t), t, self._last_y)
         plan = self._plan(t, err)
         if not plan:
             return self._go(_Hold(self, t), t, self._last_y)
+        self._before = (err, ring_now)
         self._pairs += 1
         self._pairs_total += 1
         self._rest_before = self._rest
@@ -1436,6 +1448,7 @@ class _Hold(_Phase):
         self.lqg = lq
         self.enc_ref = c._theta
         self.err_f = c._rest - c._target
+        self.err_entry = abs(self.err_f)  # a run-off is the error growing hold_runoff beyond where the hold began
         self.err_slow = self.err_f
         self.v_slow = c._u_base
         self.clamp_timer = 0.0
@@ -1455,7 +1468,7 @@ class _Hold(_Phase):
         if e is not None:
             self.err_f += c.dt / p["hold_error_filter"] * (e - self.err_f)
         slipped = c._moved(self.enc_ref)
-        if slipped or abs(self.err_f) > p["hold_runoff"]:
+        if slipped or abs(self.err_f) > p["hold_runoff"] + self.err_entry:
             # the hub slipped: stop pushing, measure where it came to rest, step again
             c._reason = "hold: the hub slipped (" + ("encoder" if slipped else "spot ran off") + ")"
             c._u_base = 0.0
