@@ -78,7 +78,7 @@ def runs(spring_ctrl) -> dict:
     """Hand-over runs shared by several tests (the expensive part, done once)."""
     out = {}
     # 5 mm (soft) and 3 mm (stiff) off target at rest; the stiff one with its hub kicked just before
-    # (12 s: the probe staircase, a quiet window and two levels, takes about 2.4 s)
+    # (12 s: the probe staircase, a quiet window and two levels, takes about 2.6 s)
     out["soft"] = run_fine(standin_from_settings(RIG, {"friction": SOFT}), spring_ctrl, 5e-3 / RIG.D, 12.0, seed=1)
     out["stiff"] = run_fine(standin_from_settings(RIG, {"friction": STIFF}), spring_ctrl, -3e-3 / RIG.D, 12.0, seed=2, kick=1.0)
     out["free"] = run_fine(make_no_stiction_standin(RIG, 0), spring_ctrl, 4e-3 / RIG.D, 8.0, seed=3)
