@@ -93,11 +93,14 @@ def main(argv=None) -> int:
                 for (t, name, _, _), b in zip(rows, blobs):
                     w.write_raw(name, b, t)
 
-        def st_rosbags(path: Path):
+        def rosbags_open(path: Path):
             shutil.rmtree(path, ignore_errors=True)
             w = RosbagsWriter(path, version=9, storage_plugin=StoragePlugin.MCAP)
             w.open()
-            conns = {name: w.add_connection(name, mt, typestore=store) for name, mt in types}
+            return w, {name: w.add_connection(name, mt, typestore=store) for name, mt in types}
+
+        def st_rosbags(path: Path):
+            w, conns = rosbags_open(path)
             for (t, name, _, _), b in zip(rows, blobs):
                 w.write(conns[name], t, b)
             w.close()
@@ -130,10 +133,7 @@ def main(argv=None) -> int:
                     w.write(name, m, t)
 
         def all_rosbags(path: Path):
-            shutil.rmtree(path, ignore_errors=True)
-            w = RosbagsWriter(path, version=9, storage_plugin=StoragePlugin.MCAP)
-            w.open()
-            conns = {name: w.add_connection(name, mt, typestore=store) for name, mt in types}
+            w, conns = rosbags_open(path)
             for t, name, mt, m in rows:
                 w.write(conns[name], t, bytes(store.serialize_cdr(m, mt, little_endian=True)))
             w.close()
