@@ -140,3 +140,40 @@ def test_fitted_spring_model_reproduces_stuck_response_better_than_nominal():
           f" (relative RMS strain); fitted k_p {fit.k_p:.0f} N m/rad, break-away {fit.breakaway:.4f} N m")
     assert fit.error < 0.3 * e_nom
     assert fit.error < 0.3
+
+
+def test_step_matrices_of_any_length_agree_with_the_matrix_exponential():
+    """StepMatrices (flows composed from powers of two of 1 us) against scipy's expm of each length."""
+    from hubbeam_ros.rig import load_rig_dict, make_standin
+    from hubbeam_ros.rig.model import StepMatrices, zoh
+
+    lin = make_standin(load_rig_dict(), 0)._lin_slide  # 5 modes per beam: the stiffest system here
+    st = StepMatrices(lin.A, lin.B)
+    rng = np.random.default_rng(3)
+    for h in [*rng.uniform(1e-6, 3e-3, 60), 1e-3, 3.7e-7, 0.05]:
+        P, G = st(h)
+        P0, G0 = zoh(lin.A, lin.B, h)
+        assert np.abs(P - P0).max() <= 1e-12 * np.abs(P0).max(), h
+        assert np.abs(G - G0).max() <= 1e-12 * np.abs(G0).max(), h
+
+
+def test_a_jittered_step_costs_no_matrix_exponential_per_tick(monkeypatch):
+    """1 ms +- 0.2 ms steps (a real timer): a bounded number of exponentials, not one per tick."""
+    import scipy.linalg as sla
+
+    from hubbeam_ros.rig import load_rig_dict, make_standin
+
+    calls = [0]
+    real = sla.expm
+
+    def counting(a):
+        calls[0] += 1
+        return real(a)
+
+    monkeypatch.setattr(sla, "expm", counting)
+    plant = make_standin(load_rig_dict(), 0)
+    plant.reset(0.3)
+    rng = np.random.default_rng(4)
+    for k, h in enumerate(1e-3 + rng.uniform(-2e-4, 2e-4, 2000)):
+        plant.advance(2.0 * np.sin(k * 3e-3), h)
+    assert calls[0] <= 40, calls[0]  # the powers of two up to the longest step, per linear phase

@@ -37,7 +37,7 @@ import scipy.linalg as sla
 from .beam import CantileverModes, cantilever_modes
 from .params import Rig
 
-__all__ = ["HubBeamModel", "Mode", "LinearModel", "HubCondition", "OUTPUTS", "INPUTS"]
+__all__ = ["HubBeamModel", "StepMatrices", "Mode", "LinearModel", "HubCondition", "OUTPUTS", "INPUTS"]
 
 HubCondition = Literal["free", "spring", "clamped"]
 
@@ -111,6 +111,64 @@ def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
     blk[:n, n:] = B * dt
     e = sla.expm(blk)
     return e[:n, :n], e[:n, n:]
+
+
+class StepMatrices:
+    """ZOH transition matrices of ``(A, B)`` for any step length, without a matrix exponential per length.
+
+    A step of ``h`` is ``m`` whole quanta (``quantum``, 1 us) and a remainder
+    ``delta < quantum``: the flow over ``m`` quanta is the product of the flows
+    over the powers of two in ``m`` (each a matrix exponential computed once,
+    on first use), the remainder a 4th-order Taylor series (the stand-in's fastest
+    mode, 396 rad/s, turns by 4e-4 rad in a quantum; the 3rd order already
+    agrees with :func:`zoh` to 1.2e-14). The flows of one LTI system commute, so the
+    product is exact up to rounding (within 1e-13 of :func:`zoh` here, test_rig_plant.py); the
+    cost is at most one small matrix product per bit of ``m`` (10 for 1 ms),
+    whatever ``h`` is: a real timer's jitter no longer costs an exponential
+    per tick.
+    """
+
+    def __init__(self, A: np.ndarray, B: np.ndarray, quantum: float = 1e-6) -> None:
+        n, m = B.shape
+        self.n = n
+        self.quantum = float(quantum)
+        self._M = np.zeros((n + m, n + m))
+        self._M[:n, :n] = A
+        self._M[:n, n:] = B
+        self._pow: list[np.ndarray] = []  # _pow[k]: the augmented flow over 2^k quanta
+        self._eye = np.eye(n + m)
+
+    def _power(self, k: int) -> np.ndarray:
+        while len(self._pow) <= k:
+            self._pow.append(sla.expm(self._M * (self.quantum * (1 << len(self._pow)))))
+        return self._pow[k]
+
+    def __call__(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        E = self.augmented(h)
+        n = self.n
+        return E[:n, :n].copy(), E[:n, n:].copy()
+
+    def augmented(self, h: float) -> np.ndarray:
+        """The flow over ``h`` of the augmented system ``[[A, B], [0, 0]]`` (``[[Phi, Gamma], [0, I]]``)."""
+        if not h > 0:
+            raise ValueError(f"step length must be positive, got {h}")
+        m = int(h / self.quantum)
+        delta = h - m * self.quantum
+        if delta < 0:  # h / quantum rounded up
+            m -= 1
+            delta += self.quantum
+        X = self._M * delta  # delta < 1 us: the 4th-order series (Horner) is exact to rounding here
+        I = self._eye
+        E = I + X * 0.25
+        for j in (3.0, 2.0, 1.0):
+            E = I + (X @ E) * (1.0 / j)
+        k = 0
+        while m:
+            if m & 1:
+                E = E @ self._power(k)
+            m >>= 1
+            k += 1
+        return E
 
 
 class HubBeamModel:

@@ -41,7 +41,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .friction import LuGre, MaxwellSlip, NominalFriction, SpringStiction
-from .model import HubBeamModel, zoh
+from .model import HubBeamModel, StepMatrices, zoh
 from .params import Rig
 from .sensors import spot_exact, spot_first_order
 
@@ -113,6 +113,7 @@ class HubBeamPlant:
         self._tilt_scale = 1.0 / math.cos(self.effects["psd_tilt"])
         self._lin_slide = m.linear("free", viscous=0.0)  # friction law adds its own viscous part
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._steppers: dict[str, StepMatrices] = {}
         if isinstance(self.friction, SpringStiction):
             f = self.friction
             self._lin_stuck = m.linear("spring", k_spring=f.k_p, c_spring=f.c_p, viscous=0.0)
@@ -226,11 +227,19 @@ class HubBeamPlant:
             v = math.copysign(max(abs(v) - dz, 0.0), v)
         return v * self.effects["motor_gain"]
 
+    def _stepper(self, key: str, lin) -> StepMatrices:
+        st = self._steppers.get(key)
+        if st is None:
+            st = self._steppers[key] = StepMatrices(lin.A, lin.B)
+        return st
+
     def _mats(self, key: str, lin, h: float) -> tuple[np.ndarray, np.ndarray]:
         k = (key, round(h, 12))
         m = self._cache.get(k)
         if m is None:
-            m = zoh(lin.A, lin.B, h)
+            # the period: its exact exponential, once; any other length (a switch inside a period, a
+            # timer's jitter): composed from cached flows at a constant cost (StepMatrices)
+            m = zoh(lin.A, lin.B, h) if abs(h - self.rig.dt) < 1e-12 else self._stepper(key, lin)(h)
             if len(self._cache) > 64:
                 self._cache.clear()
             self._cache[k] = m
@@ -344,7 +353,8 @@ class HubBeamPlant:
             blk[:n, n:] = lin.B
             import scipy.linalg as sla
 
-            E = sla.expm(blk * (h / (1 << _EVENT_BITS)))
+            fine = h / (1 << _EVENT_BITS)
+            E = sla.expm(blk * fine) if abs(h - self.rig.dt) < 1e-12 else self._stepper(key, lin).augmented(fine)
             mats = [E]
             for _ in range(_EVENT_BITS):
                 E = E @ E
