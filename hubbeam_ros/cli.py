@@ -49,6 +49,63 @@ def _parse_sets(items: Sequence[str]) -> dict[str, dict[str, object]]:
     return out
 
 
+def _graph_params(path: str | None) -> dict[str, dict[str, object]]:
+    """``--params FILE``: a ROS 2 parameter file for several nodes of the graph (``hubbeam tune`` writes one)."""
+    if not path:
+        return {}
+    from .nodes.graph import graph_nodes
+    from .parameters import load_graph_params
+
+    return load_graph_params(path, [n.name for n in graph_nodes(simulated=True)])
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    import shlex
+    from pathlib import Path
+
+    from .runtime.tune import load_setup, scenarios_from_bag, table, tune
+    from .parameters import write_graph_params
+
+    if args.model and not args.from_bag:
+        raise ValueError("--model goes with --from-bag BAG (the scenarios are built about that bag's run)")
+    extra = scenarios_from_bag(args.from_bag, args.model) if args.from_bag else None
+    setup = load_setup(args.scenarios, extra=extra)
+    if args.budget:
+        setup.budget = tuple(args.budget)
+    n = (1 + sum(setup.budget)) * len(setup.train) + 2 * len(setup.held_out)
+    if not args.quiet:
+        print(f"tune: {len(setup.knobs)} knobs, {len(setup.train)} train and {len(setup.held_out)} held-out scenarios, "
+              f"{n} runs", file=sys.stderr, flush=True)
+
+    def progress(msg: str) -> None:
+        print(f"\rtune: {msg}   ", end="", file=sys.stderr, flush=True)
+
+    doc = tune(setup, workers=args.workers, cluster=args.cluster, seed=args.seed, progress=None if args.quiet else progress)
+    if not args.quiet:
+        print(file=sys.stderr)
+    doc["command"] = "hubbeam " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(doc, indent=2, default=str))
+    if args.params:
+        s = doc["train"]["after"]
+        write_graph_params(args.params, doc["chosen"], header=(
+            f"hubbeam tune: {doc['command']}\n"
+            f"train mean cost {doc['train']['before']['cost']:.2f} -> {s['cost']:.2f}"
+            + (f"; held-out {doc['held_out']['before']['cost']:.2f} -> {doc['held_out']['after']['cost']:.2f}" if doc["held_out"] else "")
+            + "\nLoad with: hubbeam sim --params FILE, or ros2 run hubbeam_ros NODE --ros-args --params-file FILE"))
+    if not args.quiet:
+        print(f"engine           {doc['engine']}: {doc['runs']} runs in {doc['wall_s']:.1f} s")
+        for k in doc["knobs"]:
+            print(f"  {k['key']:40s} {k['start']!s:>12} -> {k['chosen']:.6g}")
+        print(table(doc))
+        if doc["chosen_is_start"]:
+            print("no candidate beat the starting parameters on the train scenarios: the start is kept")
+        if args.params:
+            print(f"parameters       {args.params}")
+    return 0
+
+
 def _cmd_sim(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -58,7 +115,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from .launch_support import loop_timing_overrides, merge_overrides
 
     out = Path(args.out)
-    overrides = merge_overrides(loop_timing_overrides(args.loop_latency), _parse_sets(args.set))
+    overrides = merge_overrides(loop_timing_overrides(args.loop_latency), _graph_params(args.params), _parse_sets(args.set))
     res = run_sim(
         seed=args.seed, duration=args.duration, initial_angle=args.initial_angle, plant=args.plant,
         out=out, storage=args.storage, compression=args.compression, overwrite=args.overwrite, node_overrides=overrides,
@@ -260,6 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--compression", choices=("zstd",), default=None, help="MCAP chunk compression (default none, as ros2 bag record)")
     s.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
     s.add_argument("--plot", default=None, metavar="PNG", help="save a plot of |spot| (log scale, with the 10 mm and 50 um bounds)")
+    s.add_argument("--params", default=None, metavar="FILE",
+                   help="a ROS 2 parameter file for several nodes (hubbeam tune --params writes one); --set wins over it")
     s.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE", help="override a node parameter (repeatable)")
     s.add_argument("--profile", action="store_true", help="measure each node callback's CPU cost (in the JSON)")
     s.add_argument("--quiet", action="store_true", help="print nothing but errors")
@@ -298,6 +357,21 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--json", default=None, metavar="FILE", help="write the comparison as JSON")
     rs.add_argument("--quiet", action="store_true")
     rs.set_defaults(func=_cmd_resim)
+
+    tn = sub.add_parser("tune", help="search gains and thresholds against scenarios (closed loop), write a parameter file")
+    tn.add_argument("--scenarios", default=None, metavar="FILE", help="scenario file (examples/tune_scenarios.yaml)")
+    tn.add_argument("--from-bag", default=None, metavar="BAG", help="add scenarios about this bag's run (start angle, length)")
+    tn.add_argument("--model", default=None, metavar="FILE", help="with --from-bag: the hubbeam diagnose --save-model file to run them on")
+    tn.add_argument("--params", default=None, metavar="OUT.yaml", help="write the chosen parameters (ROS 2 parameter file)")
+    tn.add_argument("--workers", type=int, default=1, help="parallel runs on this machine (default 1)")
+    tn.add_argument("--cluster", default=None, metavar="ADDRESS",
+                    help="run on a Dask distributed scheduler (tcp://host:8786), or 'local' for a LocalCluster of --workers")
+    tn.add_argument("--budget", type=int, nargs=2, default=None, metavar=("N1", "N2"),
+                    help="candidates: N1 in the hypercube, N2 refined about the best (default: the file's, else 12 6)")
+    tn.add_argument("--seed", type=int, default=0, help="seed of the search's hypercubes (default 0)")
+    tn.add_argument("--json", default=None, metavar="FILE", help="write every candidate and run as JSON")
+    tn.add_argument("--quiet", action="store_true")
+    tn.set_defaults(func=_cmd_tune)
 
     dg = sub.add_parser("diagnose", help="locate the sim-to-real gap in a bag, name the effect, measure the shrink")
     dg.add_argument("real_bag", metavar="REAL_BAG", help="bag to diagnose (the candidates are fitted on it)")

@@ -26,7 +26,8 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
-__all__ = ["ParamSpec", "ParameterError", "config_dir", "param_file", "load_param_file", "node_defaults", "check_params"]
+__all__ = ["ParamSpec", "ParameterError", "config_dir", "param_file", "load_param_file", "load_graph_params",
+           "write_graph_params", "node_defaults", "check_params"]
 
 _TYPES = {"bool": bool, "int": int, "float": float, "str": str, "float_array": list}
 
@@ -174,6 +175,57 @@ def load_param_file(path: str | os.PathLike[str], node_name: str) -> dict[str, A
     for _, params in sorted(order, key=lambda x: x[0]):
         out.update(params)
     return out
+
+
+def load_graph_params(path: str | os.PathLike[str], node_names: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Per-node values from one ROS 2 parameter file that sets several nodes (``hubbeam sim --params``).
+
+    Each node gets what :func:`load_param_file` gives it (``/**`` entries
+    included); nodes the file does not mention get nothing. A key that names
+    no node of ``node_names`` is an error (a typo would otherwise be ignored).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ParameterError(f"parameter file {p}: no such file")
+    try:
+        doc = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
+    except yaml.YAMLError as e:
+        raise ParameterError(f"parameter file {p} is not valid YAML: {e}") from e
+    if not isinstance(doc, dict):
+        raise ParameterError(f"parameter file {p}: top level must be a mapping of node names")
+    names = set(node_names)
+    for key in doc:
+        k = str(key)
+        if k != "/**" and k.rsplit("/", 1)[-1] not in names:
+            raise ParameterError(f"parameter file {p}: '{k}' names no node of the graph ({', '.join(sorted(names))})")
+    return {n: v for n in node_names if (v := load_param_file(p, n))}
+
+
+def write_graph_params(path: str | os.PathLike[str], values: Mapping[str, Mapping[str, Any]], header: str = "") -> Path:
+    """Write per-node values as one ROS 2 parameter file (``/**/<node>`` keys: any namespace).
+
+    ``ros2 run ... --ros-args --params-file FILE`` and ``hubbeam sim --params FILE`` both read it.
+    ``header`` becomes comment lines at the top.
+    """
+    p = Path(path)
+    doc = {f"/**/{node}": {"ros__parameters": {k: _plain(v) for k, v in vals.items()}} for node, vals in values.items() if vals}
+    text = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(text + yaml.safe_dump(doc, sort_keys=False, default_flow_style=False), encoding="utf-8")
+    return p
+
+
+def _plain(v: Any) -> Any:
+    """A value YAML writes as its ROS type (numpy scalars as Python ones; floats keep their point)."""
+    if isinstance(v, bool):
+        return v
+    if _is_integer(v):
+        return int(v)
+    if isinstance(v, numbers.Real):
+        return float(v)
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    return v
 
 
 def node_defaults(node_name: str, specs: Sequence[ParamSpec], *, subset: bool = False) -> dict[str, Any]:

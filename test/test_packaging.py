@@ -69,6 +69,7 @@ PY_LIBS = {
     "rosbags": ("rosbags", "python3-rosbags-pip"),
     "mcap": ("mcap", None),
     "psutil": ("psutil", "python3-psutil"),
+    "distributed": ("distributed", None),
 }
 #: Modules the code may import as fallbacks without declaring them: each
 #: arrives with a declared dependency (or the interpreter).
