@@ -8,7 +8,13 @@ from .nodes.graph import graph_nodes as _graph
 from .parameters import param_file
 
 __all__ = ["LaunchNode", "graph_nodes", "record_command", "robot_description", "overrides_file", "LAYOUTS",
-           "sim_overrides", "bench_overrides", "loop_timing_overrides", "merge_overrides", "truthy"]
+           "sim_overrides", "bench_overrides", "loop_timing_overrides", "merge_overrides", "truthy", "PLAY_NODES",
+           "play_topics", "play_command", "node_outputs", "play_subscribers",
+           "reliable_qos_file"]
+
+#: The nodes ``play.launch.py`` runs on a played bag by default: the controllers and the supervisor,
+#: fed the bag's sensor readings (what the lab tunes offline).
+PLAY_NODES = ("coarse_controller", "fine_controller", "supervisor")
 
 #: Process layouts of the launch files:
 #: ``rig``: the 1 kHz path in one rclpy process (``rig_host``), the default;
@@ -117,8 +123,13 @@ def graph_nodes(simulated: bool = True) -> list[LaunchNode]:
     return [LaunchNode(n.name, n.executable, [str(param_file(n.name))]) for n in _graph(simulated)]
 
 
-def record_command(namespace: str, bag: str = "", *, stem: str = "bags/rosbag2", now: float | None = None) -> list[str]:
+def record_command(namespace: str, bag: str = "", *, stem: str = "bags/rosbag2", now: float | None = None,
+                   topics: "list[str] | None" = None, use_sim_time: bool = False, qos_file: str = "") -> list[str]:
     """``ros2 bag record`` of the graph's topics (MCAP), under ``namespace``.
+
+    ``topics``: absolute names to record instead of the graph's; ``use_sim_time``:
+    stamp the records with ``/clock`` (a played bag's time), not the wall clock;
+    ``qos_file``: a QoS override file (:func:`reliable_qos_file`).
 
     ``bag`` names the bag directory; it must not exist yet (rosbag2 would
     refuse it once the graph runs; this fails before anything starts). When
@@ -146,9 +157,11 @@ def record_command(namespace: str, bag: str = "", *, stem: str = "bags/rosbag2",
             k += 1
             out = f"{base}-{k}"
     ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    topics = [f"{ns}/{t}" for t in ("encoder", "strain", "psd", "motor/cmd", "coarse/cmd", "fine/cmd",
-                                     "plant/truth", "pointing/status", "amplifier/applied", "daq/sample")] + ["/diagnostics", "/tf", "/tf_static"]
-    return ["ros2", "bag", "record", "-s", "mcap", "-o", out, *topics]
+    if topics is None:
+        topics = [f"{ns}/{t}" for t in ("encoder", "strain", "psd", "motor/cmd", "coarse/cmd", "fine/cmd",
+                                         "plant/truth", "pointing/status", "amplifier/applied", "daq/sample")] + ["/diagnostics", "/tf", "/tf_static"]
+    return ["ros2", "bag", "record", "-s", "mcap", "-o", out, *(["--use-sim-time"] if use_sim_time else []),
+            *(["--qos-profile-overrides-path", qos_file] if qos_file else []), *topics]
 
 
 def robot_description() -> str:
@@ -156,3 +169,103 @@ def robot_description() -> str:
     from .rig.urdf import urdf_from_rig
 
     return urdf_from_rig(load_rig())
+
+
+def play_topics(nodes: "list[str] | tuple[str, ...]", namespace: str = "hubbeam") -> list[str]:
+    """The topics a bag must play into ``nodes``: what they subscribe to and none of them publishes.
+
+    Absolute names in ``namespace``. The recorded outputs of these nodes are
+    not played (the running nodes make them anew), so nothing is published twice.
+    """
+    from .nodes.graph import GRAPH, component_class
+
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    by = {n.name: n for n in GRAPH}
+    unknown = [n for n in nodes if n not in by]
+    if unknown:
+        raise ValueError(f"nodes:={','.join(nodes)}: {', '.join(unknown)} is not a node of the graph "
+                         f"({', '.join(by)})")
+    name = lambda t: t if t.startswith("/") else f"{ns}/{t}"  # noqa: E731
+    subs = {name(p.topic) for n in nodes for p in component_class(by[n]).subscribes}
+    pubs = {name(p.topic) for n in nodes for p in component_class(by[n]).publishes}
+    return sorted(subs - pubs)
+
+
+def play_subscribers(nodes: "list[str] | tuple[str, ...]", namespace: str = "hubbeam", recorder: bool = False) -> dict[str, int]:
+    """How many subscriptions each played topic gets from ``nodes`` (and a recorder): what to wait for."""
+    from .nodes.graph import GRAPH, component_class
+
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    by = {n.name: n for n in GRAPH}
+    out = {t: int(recorder) for t in play_topics(nodes, namespace)}
+    for n in nodes:
+        for p in component_class(by[n]).subscribes:
+            t = p.topic if p.topic.startswith("/") else f"{ns}/{p.topic}"
+            if t in out:
+                out[t] += 1
+    return out
+
+
+def node_outputs(nodes: "list[str] | tuple[str, ...]", namespace: str = "hubbeam") -> list[str]:
+    """The topics ``nodes`` publish (absolute names in ``namespace``)."""
+    from .nodes.graph import GRAPH, component_class
+
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    by = {n.name: n for n in GRAPH}
+    return sorted({p.topic if p.topic.startswith("/") else f"{ns}/{p.topic}"
+                   for n in nodes for p in component_class(by[n]).publishes})
+
+
+#: History depth of :func:`reliable_qos_file`: 2 s of a 1 kHz topic.
+RELIABLE_DEPTH = 2000
+
+
+def reliable_qos_file(topics: "list[str]", directory: str | None = None) -> str:
+    """A rosbag2 QoS override file: ``topics`` reliable, keep last :data:`RELIABLE_DEPTH`; returns its path.
+
+    The sensor topics are best effort (a live loop wants the newest sample, not
+    a resent one). ``ros2 bag play`` and ``ros2 bag record`` given this file
+    (``--qos-profile-overrides-path``) lose no sample of a played bag: best
+    effort lost some 20-400 of 30 000 per topic here, mostly in the first
+    0.6 s, where ``hubbeam diagnose`` then starts late.
+    """
+    import tempfile
+
+    import yaml
+
+    doc = {t: {"history": "keep_last", "depth": RELIABLE_DEPTH, "reliability": "reliable", "durability": "volatile"}
+           for t in topics}
+    fd, path = tempfile.mkstemp(prefix="hubbeam_qos_", suffix=".yaml", dir=directory)
+    with open(fd, "w") as f:
+        yaml.safe_dump(doc, f, sort_keys=True)
+    return path
+
+
+def play_command(bag: str, topics: "list[str]", *, rate: float = 1.0, clock: str = "messages",
+                 delay: float = 0.0, qos_file: str = "") -> list[str]:
+    """``ros2 bag play BAG`` of ``topics`` at ``rate`` with ``/clock`` (the nodes run on ``use_sim_time``).
+
+    ``clock``: ``'messages'`` (``--clock-topics-all``: /clock steps to each message's
+    time just before it is published) or a rate in Hz (``--clock HZ``: /clock on its own
+    timer). With a timer the clock ran 21-29 ms of bag time ahead of the first
+    messages here (the player sends them late, in a burst): the supervisor took them as
+    stale (older than its 20 ms sensor timeout) and started 26-29 ms late.
+    """
+    if not (rate > 0):
+        raise ValueError(f"rate:={rate} must be > 0 (1.0 plays the bag in real time)")
+    if clock == "messages":
+        clk = ["--clock-topics-all"]
+    else:
+        try:
+            hz = float(clock)
+        except ValueError:
+            raise ValueError(f"clock:={clock!r} must be 'messages' or a rate in Hz") from None
+        if not hz > 0:
+            raise ValueError(f"clock:={clock!r} must be 'messages' or a positive rate in Hz")
+        clk = ["--clock", f"{hz:g}"]
+    cmd = ["ros2", "bag", "play", bag, *clk, "--rate", f"{rate:g}", "--topics", *topics]
+    if qos_file:
+        cmd += ["--qos-profile-overrides-path", qos_file]
+    if delay > 0:
+        cmd += ["--delay", f"{delay:g}"]
+    return cmd

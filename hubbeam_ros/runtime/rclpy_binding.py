@@ -515,7 +515,8 @@ class ComponentBinding:
 
         for port in component.publishes:
             conv = converters[port.msgtype]
-            pub = node.create_publisher(conv.ros_type, port.topic, qos_profile(port.qos))
+            pub = node.create_publisher(conv.ros_type, port.topic,
+                                        qos_profile(port.qos, sim_time=bool(node.get_parameter("use_sim_time").value)))
             self.publishers[port.topic] = (pub, conv)
 
         handlers = component.handlers()
@@ -523,11 +524,12 @@ class ComponentBinding:
         # (reliable) first, so that a stage request of sample k is handled before a reading of k + 1
         # that is ready at the same moment (the order the embedded runtime delivers them in)
         ordered = sorted(component.subscribes, key=lambda p: p.qos == QOS_SENSOR)
+        sim_time = bool(node.get_parameter("use_sim_time").value)
         for port in ordered:
             conv = converters[port.msgtype]
             callback = self._subscription_callback(handlers[port.topic], conv)
             self.subscriptions[port.topic] = node.create_subscription(
-                conv.ros_type, port.topic, callback, qos_profile(port.qos)
+                conv.ros_type, port.topic, callback, qos_profile(port.qos, sim_time=sim_time)
             )
 
         for sport in component.services:
@@ -719,12 +721,22 @@ def declare_parameters(
 # -- QoS ----------------------------------------------------------------------------
 
 
-def qos_profile(name: str) -> Any:
+#: History of sensor and reliable endpoints under ``use_sim_time``: every sample of a played bag is kept.
+SIM_TIME_SENSOR_DEPTH = 1000
+
+
+def qos_profile(name: str, sim_time: bool = False) -> Any:
     """Map a port's QoS name to an rclpy QoSProfile.
 
     ``'sensor'`` is ``qos_profile_sensor_data`` (best effort, keep last 5,
     volatile); ``'reliable'`` is reliable, keep last 10, volatile;
-    ``'latched'`` is reliable, keep last 1, transient local.
+    ``'latched'`` is reliable, keep last 1, transient local. Under
+    ``use_sim_time`` (``sim_time``: a played bag, the lock-step graph) the
+    sensor and reliable profiles keep the last :data:`SIM_TIME_SENSOR_DEPTH`
+    messages: the node is to answer every sample, and ``ros2 bag play`` sends
+    the first ones in a burst (21 to 26 in one instant of /clock here; the
+    supervisor's depth-10 stage-command subscriptions then lost the first
+    26 samples' commands and it started 26 ms late).
     """
     from rclpy.qos import (
         DurabilityPolicy,
@@ -735,11 +747,14 @@ def qos_profile(name: str) -> Any:
     )
 
     if name == QOS_SENSOR:
+        if sim_time:
+            return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SIM_TIME_SENSOR_DEPTH,
+                              reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
         return qos_profile_sensor_data
     if name == QOS_RELIABLE:
         return QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
-            depth=10,
+            depth=SIM_TIME_SENSOR_DEPTH if sim_time else 10,
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.VOLATILE,
         )
