@@ -1,9 +1,17 @@
-"""Model variants for the diagnosis: the nominal model and the nominal model plus one effect.
+"""Model variants for the diagnosis: the nominal model and the nominal model plus effects.
 
 A :class:`ModelSpec` is the datasheet's nominal model (2 modes per beam, the
 sliding friction law, first-order line of sight, the datasheet sensors) with
-optional departures, each implemented here, in the gap layer, independently
-of the plant stand-in's own effect code:
+optional departures. What is shared with the plant stand-in, said plainly:
+the beam model (:class:`~hubbeam_ros.rig.model.HubBeamModel`, the same
+assumed-modes equations) and the friction laws' classes
+(:mod:`hubbeam_ros.rig.friction`) are the rig layer's own, used by both; the
+command and output transforms (dead band, delay, gain, gauge factor, PSD
+scale) are written again here, but as the same textbook formulas the
+stand-in uses. So a stand-in case of a library effect tests the fit and the
+verdict rule, not the model's form: a benchmark that is to test that needs
+generators that share none of this (``examples/rayleigh_ritz_plant.py``,
+other friction shapes, structure outside the vocabulary). The departures:
 
 * rig overrides (``beam.point_mass``, ``beam.damping_ratio``): a new
   :class:`hubbeam_ros.rig.model.HubBeamModel` (cached);
