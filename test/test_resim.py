@@ -70,3 +70,25 @@ def test_resim_errors_name_what_is_wrong_and_exit_2(recorded, tmp_path):
         r = subprocess.run([sys.executable, "-m", "hubbeam_ros.cli", "resim", *args, "--out", str(tmp_path / "o"),
                             "--quiet"], capture_output=True, text=True)
         assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_the_sensor_noise_is_estimated_from_the_bag(recorded, tmp_path):
+    """The gauges' and the PSD's noise read off the readings (second differences): the datasheet's 0.5 and
+    1.0 LSB from a datasheet bag, within 5 %; 1.5 and 3.0 LSB from a bag whose drivers had those."""
+    from hubbeam_ros.rig.params import load_rig_dict, with_overrides
+    from hubbeam_ros.runtime.resim import bag_noise
+
+    est = bag_noise(read_bag(recorded, topics=["strain", "psd"]), RIG)
+    assert est["strain_noise_lsb"] == pytest.approx(0.5, rel=0.05)
+    assert est["psd_noise_lsb"] == pytest.approx(1.0, rel=0.05)
+    rig_file = tmp_path / "noisy.yaml"
+    rig_file.write_text(yaml.safe_dump(with_overrides(load_rig_dict(), {"sensors.strain_noise_lsb": 1.5,
+                                                                         "sensors.psd_noise_lsb": 3.0})))
+    noisy = tmp_path / "noisy"
+    run_sim(seed=3, duration=12.0, initial_angle=0.25, out=noisy,
+            node_overrides={"strain_driver": {"rig_file": str(rig_file)}, "psd_driver": {"rig_file": str(rig_file)}})
+    est = bag_noise(read_bag(noisy, topics=["strain", "psd"]), RIG)
+    assert est["strain_noise_lsb"] == pytest.approx(1.5, rel=0.05)
+    assert est["psd_noise_lsb"] == pytest.approx(3.0, rel=0.05)
+    doc = resim(noisy, out=tmp_path / "re")
+    assert doc["sensor_noise_lsb"]["used"] == {k: round(est[k], 4) for k in est}

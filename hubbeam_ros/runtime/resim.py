@@ -10,8 +10,10 @@ act on a plant that answers them:
   the target (``pointing/status``) and how the pointing began (the supervisor's first start request;
   only ``autostart`` runs are re-simulated yet: a bag whose pointing began with an operator's
   ``point`` call says so and stops, exit 2);
-- not from the bag yet: the sensor noise (the rig's datasheet levels are used) and the operator's
-  later service calls.
+- the sensor noise: the strain gauges' and the PSD's RMS noise estimated from their readings
+  (:func:`noise_lsb`: second differences), given to the drivers in a rig file of their own where
+  it differs from the datasheet's by more than :data:`NOISE_AGREES`;
+- not from the bag yet: the operator's later service calls.
 
 Scored the same way for both runs, on what a bench bag has: the PSD's readings (in range) as the
 spot, over the last ``hold_window`` of the run: time to spec, hold RMS and max; and the RMS of the
@@ -27,7 +29,7 @@ import numpy as np
 
 from ..errors import HubbeamError
 
-__all__ = ["resim", "ResimError", "bag_start"]
+__all__ = ["resim", "ResimError", "bag_start", "bag_noise", "noise_lsb"]
 
 
 class ResimError(HubbeamError):
@@ -54,6 +56,45 @@ def bag_start(bag: Any) -> dict[str, Any]:
             reason = str(req["reason"][first[0]])
             out["start"] = "autostart" if reason == "autostart" else f"{reason} at {req.t[first[0]]:.3f} s"
     return out
+
+
+#: A sensor noise level estimated within this fraction of the datasheet's is taken as the datasheet's.
+NOISE_AGREES = 0.05
+
+
+def noise_lsb(x: np.ndarray, lsb: float) -> float | None:
+    """A sensor's RMS noise in LSB from its readings: the second differences of a smooth signal are noise.
+
+    A reading is ``quantise(signal + noise)``; at 1 kHz the beams' 1-7 Hz motion
+    leaves ``(2 pi f dt)^2``, under 2e-3 of its amplitude, in a second
+    difference, and white noise of variance ``s^2`` with a quantisation step
+    ``q`` gives ``6 (s^2 + q^2 / 12)``. Returns ``s / q``, from the RMS of the
+    second differences within 4 robust sigmas (the slips and steps that are
+    not smooth fall outside); None when fewer than 1 000 readings are finite.
+    """
+    x = np.asarray(x, dtype=float)
+    d2 = x[2:] - 2.0 * x[1:-1] + x[:-2]
+    d2 = d2[np.isfinite(d2)]
+    if d2.size < 1000:
+        return None
+    # quantised readings make the median absolute deviation a whole number of steps: it only sets the
+    # cut for the outliers; the spread is the RMS of what stays inside it (the Gaussian inside +-4 sigma
+    # keeps 99.94 % of its variance)
+    rough = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) + lsb
+    inside = d2[np.abs(d2) <= 4.0 * rough]
+    var = float(np.mean(inside**2)) / 6.0 - lsb**2 / 12.0
+    return float(np.sqrt(max(var, 0.0)) / lsb)
+
+
+def bag_noise(bag: Any, rig: Any) -> dict[str, float | None]:
+    """The strain gauges' and the PSD's RMS noise (LSB) estimated from a bag's readings (:func:`noise_lsb`)."""
+    st = bag["strain"]
+    a = noise_lsb(st["strain_a"], rig.strain_lsb)
+    b = noise_lsb(st["strain_b"], rig.strain_lsb)
+    psd = bag["psd"]
+    x = np.where(np.asarray(psd["in_range"], dtype=bool), np.asarray(psd["x"], dtype=float), np.nan)
+    return {"strain_noise_lsb": None if a is None or b is None else 0.5 * (a + b),
+            "psd_noise_lsb": noise_lsb(x, rig.psd_lsb)}
 
 
 def bag_period(topic: Any) -> float:
@@ -87,7 +128,7 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
 
     if out is None:
         raise ResimError("resim needs an output bag (--out): the re-simulated run is scored like the recorded one")
-    rec = read_bag(bag_path, topics=["encoder", "psd"])  # what every pointing bag has (a clear error if not)
+    rec = read_bag(bag_path, topics=["encoder", "psd", "strain"])  # what every pointing bag has (a clear error if not)
     optional = [t for t in ("pointing/status", "pointing/stage_request", "plant/truth") if rec.resolve(t) in rec.available]
     if optional:
         rec.topics.update(read_bag(bag_path, topics=optional).topics)
@@ -100,11 +141,33 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
     ov: dict[str, dict[str, Any]] = {"plant_sim": {"model_file": str(Path(model).resolve()) if model else ""}}
     if not model:
         ov["plant_sim"]["plant"] = "hubbeam_ros.gap.model_file:nominal_plant"
+    rig = load_rig()
+    # the sensor noise the bag shows, not the datasheet's: the drivers read a rig file with it
+    noise = bag_noise(rec, rig)
+    import tempfile
+
+    import yaml
+
+    from ..rig.params import load_rig_dict, with_overrides
+
+    # a level within NOISE_AGREES of the datasheet's is the datasheet's (the estimate's own scatter over
+    # 30 s bags is about 1 %): a bag of the datasheet rig is then re-simulated with its own noise exactly
+    ds = {"strain_noise_lsb": rig.strain_noise_lsb, "psd_noise_lsb": rig.psd_noise_lsb}
+    found = {f"sensors.{k}": round(v, 4) for k, v in noise.items()
+             if v is not None and abs(v - ds[k]) > NOISE_AGREES * ds[k]}
+    rig_file = None
+    if found:
+        fd, rig_file = tempfile.mkstemp(prefix="hubbeam_resim_rig_", suffix=".yaml")
+        with open(fd, "w") as f:
+            yaml.safe_dump(with_overrides(load_rig_dict(), found), f, sort_keys=False)
+        for d in ("strain_driver", "psd_driver"):
+            ov.setdefault(d, {})["rig_file"] = rig_file
     for node, vals in (sets or {}).items():
         ov.setdefault(node, {}).update(vals)
-    rig = load_rig()
     res = run_sim(seed=0, duration=st["duration"], initial_angle=st["initial_angle"], out=out, overwrite=overwrite,
                   node_overrides=ov, progress=progress)
+    if rig_file:
+        Path(rig_file).unlink(missing_ok=True)
     new = read_bag(out, topics=["psd"])
     a, b = _psd_score(rec, rig, st["target_x"]), _psd_score(new, rig, st["target_x"])
     # the two traces on a common time base (the recorded stamps relative to the run's start)
@@ -118,7 +181,9 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
            "recorded": {k: a[k] for k in keys}, "resimulated": {k: b[k] for k in keys},
            "resimulated_true_spot": {k: res.summary.get(k) for k in keys + ("final_phase",)},
            "trace_rms_difference_m": diff, "trace_compared_samples": int(both.sum()), "out": str(out),
-           "sets": {k: dict(v) for k, v in (sets or {}).items()}}
+           "sets": {k: dict(v) for k, v in (sets or {}).items()},
+           "sensor_noise_lsb": {"from_bag": noise,
+                                "datasheet": ds, "used": {k: (found.get(f"sensors.{k}", ds[k])) for k in ds}}}
     if plot:
         _plot(plot, ta, a["x"], tb, b["x"], rig, doc)
     return doc
