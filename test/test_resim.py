@@ -92,3 +92,22 @@ def test_the_sensor_noise_is_estimated_from_the_bag(recorded, tmp_path):
     assert est["psd_noise_lsb"] == pytest.approx(3.0, rel=0.05)
     doc = resim(noisy, out=tmp_path / "re")
     assert doc["sensor_noise_lsb"]["used"] == {k: round(est[k], 4) for k in est}
+
+
+def test_an_operators_point_and_stop_calls_are_found_in_the_bag_and_made_again(tmp_path):
+    """A run begun by an operator (autostart off): point(0) at 0.5 s, point(+1 mm) at 9 s, stop at 13 s.
+    resim finds the three calls in the supervisor's stage requests (not in the bag as calls: a bench bag
+    has no record of service calls) and the re-simulated run is the recorded one, sample for sample."""
+    from hubbeam_ros.nodes import messages as M
+
+    rec = tmp_path / "op"
+    calls = [(0.5, "supervisor", "point", M.point_request(0.0)), (9.0, "supervisor", "point", M.point_request(1e-3)),
+             (13.0, "supervisor", "stop", M.trigger_request())]
+    run_sim(seed=0, duration=14.0, initial_angle=0.25, plant="hubbeam_ros.gap.model_file:nominal_plant", out=rec,
+            node_overrides={"supervisor": {"autostart": False}}, calls=calls)
+    doc = resim(rec, out=tmp_path / "re")
+    found = doc["operator_calls"]
+    assert [(c["service"], c["target_x"]) for c in found] == [("point", 0.0), ("point", 1e-3), ("stop", None)]
+    assert [c["t"] for c in found] == pytest.approx([0.5, 9.0, 13.0], abs=1e-3)
+    assert doc["start"]["start"].startswith("point(0)")
+    assert doc["trace_compared_samples"] > 9000 and doc["trace_rms_difference_m"] == 0.0

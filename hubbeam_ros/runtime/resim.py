@@ -7,13 +7,13 @@ act on a plant that answers them:
 
 - from the bag: the start (the hub angle of the first encoder reading, beams at rest; a simulated
   run's ``plant/truth`` where the bag has it: the encoder's count is 73 urad), the length,
-  the target (``pointing/status``) and how the pointing began (the supervisor's first start request;
-  only ``autostart`` runs are re-simulated yet: a bag whose pointing began with an operator's
-  ``point`` call says so and stops, exit 2);
+  the target (``pointing/status``) and how the pointing began (the supervisor's first start request);
 - the sensor noise: the strain gauges' and the PSD's RMS noise estimated from their readings
   (:func:`noise_lsb`: second differences), given to the drivers in a rig file of their own where
   it differs from the datasheet's by more than :data:`NOISE_AGREES`;
-- not from the bag yet: the operator's later service calls.
+- the operator's ``point`` and ``stop`` calls, from the supervisor's stage requests
+  (:func:`bag_calls`), made again at the same times (a bag whose pointing began with a ``point``
+  call is re-simulated with ``autostart`` off); not from a bag: a ``reset_fault``.
 
 Scored the same way for both runs, on what a bench bag has: the PSD's readings (in range) as the
 spot, over the last ``hold_window`` of the run: time to spec, hold RMS and max; and the RMS of the
@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import HubbeamError
 
-__all__ = ["resim", "ResimError", "bag_start", "bag_noise", "noise_lsb"]
+__all__ = ["resim", "ResimError", "bag_start", "bag_noise", "bag_calls", "noise_lsb"]
 
 
 class ResimError(HubbeamError):
@@ -97,6 +97,35 @@ def bag_noise(bag: Any, rig: Any) -> dict[str, float | None]:
             "psd_noise_lsb": noise_lsb(x, rig.psd_lsb)}
 
 
+def bag_calls(bag: Any, t0_ns: int) -> list[tuple[float, str, float | None]]:
+    """The operator's ``point``/``stop`` calls behind a bag's stage requests: ``(t_s, service, target_x)``.
+
+    The supervisor answers ``point(x)`` and ``stop()`` with a stage request of that reason at the next
+    sample (and resends a start the stage has not acted on): one call per run of equal requests, made
+    half a sample before the first one, ``t_s`` on the re-simulation's clock (its first sample at 1 ms,
+    as the bag's first encoder reading). Not recoverable from a bag: a ``reset_fault`` (no stage request).
+    """
+    if "pointing/stage_request" not in bag or not len(bag["pointing/stage_request"]):
+        return []
+    req = bag["pointing/stage_request"]
+    out: list[tuple[float, str, float | None]] = []
+    last = None
+    for stamp, action, reason, tx in zip(req.stamp_ns, req["action"], req["reason"], req["target_x"]):
+        reason = str(reason)
+        key = None
+        if action == "start" and reason.startswith("point("):
+            key = ("point", float(tx))
+        elif action == "stop" and reason == "stop()":
+            key = ("stop", None)
+        if key is None or (last is not None and last[1] == key and stamp - last[0] < 100_000_000):
+            if key is not None:
+                last = (int(stamp), key)
+            continue
+        last = (int(stamp), key)
+        out.append(((int(stamp) - t0_ns) * 1e-9 + 1e-3 - 5e-4, key[0], key[1]))
+    return out
+
+
 def bag_period(topic: Any) -> float:
     t = np.asarray(topic.t)
     return float(np.median(np.diff(t))) if t.size > 1 else 1e-3
@@ -133,9 +162,10 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
     if optional:
         rec.topics.update(read_bag(bag_path, topics=optional).topics)
     st = bag_start(rec)
-    if st["start"] != "autostart":
-        raise ResimError(f"{bag_path}: the pointing began with '{st['start']}'; re-simulating an operator's "
-                         "service calls is not done yet (only runs that autostart, as hubbeam sim's)")
+    calls = bag_calls(rec, st["t0_ns"])
+    if st["start"] != "autostart" and not any(c[1] == "point" for c in calls):
+        raise ResimError(f"{bag_path}: the pointing began with '{st['start']}', which is neither autostart nor "
+                         "an operator's point call; it cannot be re-simulated")
     if model is not None and not Path(model).is_file():
         raise ResimError(f"--model {model}: no such file (write one with hubbeam diagnose BAG --save-model FILE)")
     ov: dict[str, dict[str, Any]] = {"plant_sim": {"model_file": str(Path(model).resolve()) if model else ""}}
@@ -162,10 +192,16 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
             yaml.safe_dump(with_overrides(load_rig_dict(), found), f, sort_keys=False)
         for d in ("strain_driver", "psd_driver"):
             ov.setdefault(d, {})["rig_file"] = rig_file
+    from ..nodes import messages as M
+
+    if st["start"] != "autostart":  # begun by an operator: the same calls at the same times
+        ov.setdefault("supervisor", {})["autostart"] = False
+    sim_calls = [(t, "supervisor", srv, M.point_request(x) if srv == "point" else M.trigger_request())
+                 for t, srv, x in calls]
     for node, vals in (sets or {}).items():
         ov.setdefault(node, {}).update(vals)
     res = run_sim(seed=0, duration=st["duration"], initial_angle=st["initial_angle"], out=out, overwrite=overwrite,
-                  node_overrides=ov, progress=progress)
+                  node_overrides=ov, progress=progress, calls=sim_calls)
     if rig_file:
         Path(rig_file).unlink(missing_ok=True)
     new = read_bag(out, topics=["psd"])
@@ -182,6 +218,7 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
            "resimulated_true_spot": {k: res.summary.get(k) for k in keys + ("final_phase",)},
            "trace_rms_difference_m": diff, "trace_compared_samples": int(both.sum()), "out": str(out),
            "sets": {k: dict(v) for k, v in (sets or {}).items()},
+           "operator_calls": [{"t": round(t, 4), "service": srv, "target_x": x} for t, srv, x in calls],
            "sensor_noise_lsb": {"from_bag": noise,
                                 "datasheet": ds, "used": {k: (found.get(f"sensors.{k}", ds[k])) for k in ds}}}
     if plot:

@@ -102,6 +102,7 @@ def run_sim(
     profile: bool = False,
     transport: Any = None,
     faults: Sequence[str] = (),
+    calls: Sequence[tuple[float, str, str, Any]] = (),
 ) -> SimResult:
     """Run the graph for ``duration`` seconds; record to ``out`` if given.
 
@@ -111,6 +112,10 @@ def run_sim(
     compact spec; see :mod:`hubbeam_ros.runtime.transport`) runs the graph
     event driven through that model; the summary then has ``transport``: what
     the model did (per topic deliveries, drops, delay percentiles).
+    ``calls``: service calls ``(t_s, node, service, request)`` made at rig time
+    ``t_s`` (between two samples: they take effect at the next), as an
+    operator's would be (``hubbeam resim`` replays a bag's ``point`` calls);
+    their answers go in the summary under ``calls``.
     ``faults``: ``--fault`` specs (:mod:`hubbeam_ros.runtime.faults`); the
     summary then has ``faults``: what each did. ``max_command_v`` is the
     largest voltage the amplifier wrote to the plant, always.
@@ -181,11 +186,19 @@ def run_sim(
         end_ns = int(round(duration * 1e9))
         cb = (lambda now: progress(now * 1e-9, duration)) if progress else None
         c0 = time.process_time()
+        pending = sorted(((int(round(t * 1e9)), node, srv, req) for t, node, srv, req in calls), key=lambda c: c[0])
+        answers: list[dict] = []
         with _ctrl_c_between_samples() as stop:
             # in steps of 1 s of rig time: a Ctrl-C takes effect between two deliveries, never
             # inside a write to the bag (which would leave a record cut in half in the file)
             while rt.now < end_ns:
-                rt.run_until(min(end_ns, rt.now + 1_000_000_000), progress=cb)
+                until = min(end_ns, rt.now + 1_000_000_000)
+                if pending and pending[0][0] <= until:
+                    until = pending[0][0]
+                rt.run_until(until, progress=cb)  # every sample up to and including `until`, then the calls
+                while pending and pending[0][0] <= until:
+                    t_c, node, srv, req = pending.pop(0)
+                    answers.append({"t": t_c * 1e-9, "node": node, "service": srv, "answer": str(rt.call(node, srv, req))})
                 if stop.signalled:
                     raise KeyboardInterrupt
         cpu = time.process_time() - c0
@@ -213,6 +226,8 @@ def run_sim(
         "messages": rt.published,
         "max_command_v": max_v[0],
     })
+    if calls:
+        summary["calls"] = answers
     if plan:
         summary["faults"] = plan.summary()
         amp = rt.node("amplifier_driver")
