@@ -122,13 +122,16 @@ class TuneSetup:
     command_limit: float = 8.0
 
 
+def _known(d: Mapping, known: Sequence[str], what: str) -> None:
+    unknown = sorted(set(d) - set(known))
+    if unknown:
+        raise TuneError(f"{what} unknown key(s) {', '.join(map(str, unknown))} (known: {', '.join(known)})")
+
+
 def _scenario(d: Any, i: int, kind: str, duration: float, where: str) -> Scenario:
     if not isinstance(d, Mapping):
         raise TuneError(f"{where}: {kind}[{i}] must be a mapping like {{seed: 1, initial_angle: 0.3}}, got {d!r}")
-    unknown = sorted(set(d) - {"name", "seed", "initial_angle", "duration", "plant", "model_file"})
-    if unknown:
-        raise TuneError(f"{where}: {kind}[{i}] has unknown key(s) {', '.join(unknown)} "
-                        "(known: name, seed, initial_angle, duration, plant, model_file)")
+    _known(d, ("name", "seed", "initial_angle", "duration", "plant", "model_file"), f"{where}: {kind}[{i}] has")
     try:
         seed, angle, dur = int(d.get("seed", i)), float(d.get("initial_angle", 0.3)), float(d.get("duration", duration))
     except (TypeError, ValueError) as e:
@@ -161,10 +164,7 @@ def load_setup(path: str | Path | None = None, *, extra: TuneSetup | None = None
         raise TuneError(f"scenario file {path} is not valid YAML: {e}") from e
     if not isinstance(doc, Mapping):
         raise TuneError(f"{where}: the top level must be a mapping (duration, train, held_out, search, budget)")
-    unknown = sorted(set(doc) - {"duration", "train", "held_out", "search", "budget", "command_limit"})
-    if unknown:
-        raise TuneError(f"{where}: unknown key(s) {', '.join(unknown)} (known: duration, train, held_out, search, "
-                        "budget, command_limit)")
+    _known(doc, ("duration", "train", "held_out", "search", "budget", "command_limit"), f"{where}:")
     duration = float(doc.get("duration", 16.0))
     train = [_scenario(d, i, "train", duration, where) for i, d in enumerate(doc.get("train") or [])]
     held = [_scenario(d, i, "held_out", duration, where) for i, d in enumerate(doc.get("held_out") or [])]
