@@ -124,12 +124,11 @@ def graph_nodes(simulated: bool = True) -> list[LaunchNode]:
 
 
 def record_command(namespace: str, bag: str = "", *, stem: str = "bags/rosbag2", now: float | None = None,
-                   topics: "list[str] | None" = None, use_sim_time: bool = False, qos_file: str = "") -> list[str]:
+                   topics: "list[str] | None" = None, qos_file: str = "") -> list[str]:
     """``ros2 bag record`` of the graph's topics (MCAP), under ``namespace``.
 
-    ``topics``: absolute names to record instead of the graph's; ``use_sim_time``:
-    stamp the records with ``/clock`` (a played bag's time), not the wall clock;
-    ``qos_file``: a QoS override file (:func:`reliable_qos_file`).
+    ``topics``: absolute names to record instead of the graph's; ``qos_file``: a
+    QoS override file (:func:`reliable_qos_file`).
 
     ``bag`` names the bag directory; it must not exist yet (rosbag2 would
     refuse it once the graph runs; this fails before anything starts). When
@@ -160,7 +159,7 @@ def record_command(namespace: str, bag: str = "", *, stem: str = "bags/rosbag2",
     if topics is None:
         topics = [f"{ns}/{t}" for t in ("encoder", "strain", "psd", "motor/cmd", "coarse/cmd", "fine/cmd",
                                          "plant/truth", "pointing/status", "amplifier/applied", "daq/sample")] + ["/diagnostics", "/tf", "/tf_static"]
-    return ["ros2", "bag", "record", "-s", "mcap", "-o", out, *(["--use-sim-time"] if use_sim_time else []),
+    return ["ros2", "bag", "record", "-s", "mcap", "-o", out,
             *(["--qos-profile-overrides-path", qos_file] if qos_file else []), *topics]
 
 
@@ -171,12 +170,8 @@ def robot_description() -> str:
     return urdf_from_rig(load_rig())
 
 
-def play_topics(nodes: "list[str] | tuple[str, ...]", namespace: str = "hubbeam") -> list[str]:
-    """The topics a bag must play into ``nodes``: what they subscribe to and none of them publishes.
-
-    Absolute names in ``namespace``. The recorded outputs of these nodes are
-    not played (the running nodes make them anew), so nothing is published twice.
-    """
+def _ports(nodes: "list[str] | tuple[str, ...]", namespace: str, kind: str) -> list[str]:
+    """The absolute topics of ``nodes``' ``kind`` ports ('subscribes' or 'publishes'), one per port."""
     from .nodes.graph import GRAPH, component_class
 
     ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
@@ -185,35 +180,28 @@ def play_topics(nodes: "list[str] | tuple[str, ...]", namespace: str = "hubbeam"
     if unknown:
         raise ValueError(f"nodes:={','.join(nodes)}: {', '.join(unknown)} is not a node of the graph "
                          f"({', '.join(by)})")
-    name = lambda t: t if t.startswith("/") else f"{ns}/{t}"  # noqa: E731
-    subs = {name(p.topic) for n in nodes for p in component_class(by[n]).subscribes}
-    pubs = {name(p.topic) for n in nodes for p in component_class(by[n]).publishes}
-    return sorted(subs - pubs)
+    return [p.topic if p.topic.startswith("/") else f"{ns}/{p.topic}"
+            for n in nodes for p in getattr(component_class(by[n]), kind)]
 
 
-def play_subscribers(nodes: "list[str] | tuple[str, ...]", namespace: str = "hubbeam", recorder: bool = False) -> dict[str, int]:
-    """How many subscriptions each played topic gets from ``nodes`` (and a recorder): what to wait for."""
-    from .nodes.graph import GRAPH, component_class
+def play_topics(nodes: "list[str] | tuple[str, ...]", namespace: str = "hubbeam") -> list[str]:
+    """The topics a bag must play into ``nodes``: what they subscribe to and none of them publishes.
 
-    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    by = {n.name: n for n in GRAPH}
-    out = {t: int(recorder) for t in play_topics(nodes, namespace)}
-    for n in nodes:
-        for p in component_class(by[n]).subscribes:
-            t = p.topic if p.topic.startswith("/") else f"{ns}/{p.topic}"
-            if t in out:
-                out[t] += 1
-    return out
+    Absolute names in ``namespace``. The recorded outputs of these nodes are
+    not played (the running nodes make them anew), so nothing is published twice.
+    """
+    return sorted(set(_ports(nodes, namespace, "subscribes")) - set(_ports(nodes, namespace, "publishes")))
+
+
+def play_subscribers(nodes: "list[str] | tuple[str, ...]", namespace: str = "hubbeam") -> dict[str, int]:
+    """How many subscriptions each played topic gets from ``nodes``: what to wait for before playing."""
+    subs = _ports(nodes, namespace, "subscribes")
+    return {t: subs.count(t) for t in play_topics(nodes, namespace)}
 
 
 def node_outputs(nodes: "list[str] | tuple[str, ...]", namespace: str = "hubbeam") -> list[str]:
     """The topics ``nodes`` publish (absolute names in ``namespace``)."""
-    from .nodes.graph import GRAPH, component_class
-
-    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    by = {n.name: n for n in GRAPH}
-    return sorted({p.topic if p.topic.startswith("/") else f"{ns}/{p.topic}"
-                   for n in nodes for p in component_class(by[n]).publishes})
+    return sorted(set(_ports(nodes, namespace, "publishes")))
 
 
 #: History depth of :func:`reliable_qos_file`: 2 s of a 1 kHz topic.
@@ -247,9 +235,10 @@ def play_command(bag: str, topics: "list[str]", *, rate: float = 1.0, clock: str
 
     ``clock``: ``'messages'`` (``--clock-topics-all``: /clock steps to each message's
     time just before it is published) or a rate in Hz (``--clock HZ``: /clock on its own
-    timer). With a timer the clock ran 21-29 ms of bag time ahead of the first
-    messages here (the player sends them late, in a burst): the supervisor took them as
-    stale (older than its 20 ms sensor timeout) and started 26-29 ms late.
+    timer). With a timer the supervisor started 26-29 ms of bag time late here (the
+    player sent the first messages late, in a burst, with /clock already ahead, past the
+    supervisor's 20 ms sensor timeout); with ``messages`` it started on the first
+    sample in most runs, 11 ms late in one.
     """
     if not (rate > 0):
         raise ValueError(f"rate:={rate} must be > 0 (1.0 plays the bag in real time)")

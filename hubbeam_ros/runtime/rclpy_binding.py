@@ -513,10 +513,10 @@ class ComponentBinding:
         self.services: dict[str, Any] = {}
         self.timer: Any = None
 
+        sim_time = bool(node.get_parameter("use_sim_time").value)
         for port in component.publishes:
             conv = converters[port.msgtype]
-            pub = node.create_publisher(conv.ros_type, port.topic,
-                                        qos_profile(port.qos, sim_time=bool(node.get_parameter("use_sim_time").value)))
+            pub = node.create_publisher(conv.ros_type, port.topic, qos_profile(port.qos, sim_time=sim_time))
             self.publishers[port.topic] = (pub, conv)
 
         handlers = component.handlers()
@@ -524,7 +524,6 @@ class ComponentBinding:
         # (reliable) first, so that a stage request of sample k is handled before a reading of k + 1
         # that is ready at the same moment (the order the embedded runtime delivers them in)
         ordered = sorted(component.subscribes, key=lambda p: p.qos == QOS_SENSOR)
-        sim_time = bool(node.get_parameter("use_sim_time").value)
         for port in ordered:
             conv = converters[port.msgtype]
             callback = self._subscription_callback(handlers[port.topic], conv)
@@ -733,10 +732,11 @@ def qos_profile(name: str, sim_time: bool = False) -> Any:
     ``'latched'`` is reliable, keep last 1, transient local. Under
     ``use_sim_time`` (``sim_time``: a played bag, the lock-step graph) the
     sensor and reliable profiles keep the last :data:`SIM_TIME_SENSOR_DEPTH`
-    messages: the node is to answer every sample, and ``ros2 bag play`` sends
-    the first ones in a burst (21 to 26 in one instant of /clock here; the
-    supervisor's depth-10 stage-command subscriptions then lost the first
-    26 samples' commands and it started 26 ms late).
+    messages: the node is to answer every sample, and ``ros2 bag play`` sent
+    the first ones in a burst here (21 messages in one instant of /clock), which
+    a depth of 5 or 10 would thin out. (The supervisor still started 26-29 ms
+    late with this depth and a ``--clock`` timer; the fix there was the clock:
+    see launch_support.play_command.)
     """
     from rclpy.qos import (
         DurabilityPolicy,
