@@ -252,18 +252,40 @@ def linear_parts(spec: ModelSpec, dt: float) -> LinearParts:
     return p
 
 
-def _linear_parts(spec: ModelSpec, dt: float) -> LinearParts:
-    rig = spec.rig
-    m = hub_beam_model(rig, spec.n_modes)
+_DISCRETE: dict[tuple, tuple] = {}
+
+
+def _discrete(spec: ModelSpec, dt: float) -> tuple:
+    """(model, free-hub Ad, Bd, spring Ad, Bd or None): cached on what they depend on (the rig, its
+    overrides, the modes, the viscous slope and the spring), so that the variants of a drive or sensor
+    effect (gain, dead band, delay, strain gain, PSD scale) share one matrix exponential."""
     f = spec.friction_law
-    lin = m.linear("free", viscous=float(f.viscous))
-    Ad, Bd = zoh(lin.A, lin.B, dt)
+    spring = (f.k_p, f.c_p) if isinstance(f, SpringStiction) else None
+    k = (rig_key(spec.base), spec.rig_overrides, spec.n_modes, float(f.viscous), spring, round(dt, 12))
+    d = _DISCRETE.get(k)
+    if d is None:
+        if len(_DISCRETE) > 512:
+            _DISCRETE.clear()
+        m = hub_beam_model(spec.rig, spec.n_modes)
+        lin = m.linear("free", viscous=float(f.viscous))
+        Ad, Bd = zoh(lin.A, lin.B, dt)
+        As = Bs = None
+        if spring is not None:
+            ls = m.linear("spring", k_spring=f.k_p, c_spring=f.c_p, viscous=0.0)
+            As, Bs = zoh(ls.A, ls.B, dt)
+        for a in (Ad, Bd, As, Bs):
+            if a is not None:
+                a.setflags(write=False)  # shared by every variant: never changed in place
+        d = _DISCRETE[k] = (m, Ad, Bd, As, Bs)
+    return d
+
+
+def _linear_parts(spec: ModelSpec, dt: float) -> LinearParts:
+    m, Ad, Bd, As, Bs = _discrete(spec, dt)
     Cq = m.Cq.copy()
     Cq[1:3] *= spec.strain_gain
     Cq[3] *= spec.psd_scale
     parts = LinearParts(model=m, nd=m.ndof, Phi=Ad, Gu=Bd[:, 0].copy(), Gt=Bd[:, 1].copy(), Cq=Cq)
-    if isinstance(f, SpringStiction):
-        ls = m.linear("spring", k_spring=f.k_p, c_spring=f.c_p, viscous=0.0)
-        As, Bs = zoh(ls.A, ls.B, dt)
+    if As is not None:
         parts.PhiS, parts.GuS, parts.GtS = As, Bs[:, 0].copy(), Bs[:, 1].copy()
     return parts
