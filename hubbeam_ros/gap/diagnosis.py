@@ -19,8 +19,18 @@ Pipeline (:func:`diagnose`):
    the withheld data (:data:`NONE_MARGIN`); else the best candidate if it
    closes at least :data:`MIN_SHARE` of the above-floor gap; else
    ``unexplained`` if the gap is clear (:data:`UNEXPLAINED_MIN` floors), ``none``
-   if it is not. The best two
-   together are tried and reported when they beat the best one.
+   if it is not. Pairs among the best singles are refitted jointly and scored
+   on the withheld data too (:mod:`hubbeam_ros.gap.pairs`); a pair is the
+   verdict (``a+b``, ``verdict.effects`` most important first) only when its
+   second effect earns its place there and the pair closes :data:`MIN_SHARE`.
+5. Model-form honesty (``consistency``): the explanation (the best single,
+   and the pair when it earns its place) is refitted on each validation bag
+   alone. An effect of the rig has one value whatever the excitation; one
+   stretched over a wrong structure takes what each bag needs. More than
+   :data:`CONSISTENCY_MAX_Z` combined sigmas apart, the verdict is
+   ``unexplained`` (``none`` below :data:`UNEXPLAINED_MIN` floors), and the
+   reason names the bag, the parameter and the worst channel left
+   (``form``: each bag's channel gaps with the model against the nominal one).
 
 The gap metric is documented in :mod:`hubbeam_ros.gap.metric`.
 """
@@ -29,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -42,6 +52,7 @@ from .floor import truncation_floor
 from .metric import gap_by_channel, normalized_residuals
 from .model import CHANNELS, ModelSpec, nominal_spec
 from .modes import modal_estimate
+from .pairs import JOINT_GRID, PAIR_MIN_GAIN, PAIR_TOP, PairFit, compatible, fit_pair, joint_candidate, masking_pairs
 from .predict import Segments, free_run, make_segments, predict
 from .recording import Recording
 
@@ -58,6 +69,22 @@ MIN_SHARE = 0.6
 UNEXPLAINED_MIN = 2.0
 #: Regime threshold on the estimated hub rate, rad/s (slewing above).
 SLEW_RATE = 0.02
+#: An explanation refitted on a validation bag alone more than this many combined (curvature) sigmas
+#: from its fit-bag value, that also leaves more than FORM_GAP_MIN floors on the withheld data, is not
+#: an effect of the rig. Set on the development seeds 0-50 (2026-12-18): right verdicts reached 14 sigma
+#: (the curvature sigmas are too small) but none left more than 2.5 floors beyond 3.7 sigma; the three
+#: Rayleigh-Ritz cases were 8.4-12.2 sigma apart and left 2.7-3.4 floors.
+CONSISTENCY_MAX_Z = 5.0
+#: ... the withheld gap, in floors, above which an inconsistent explanation is refused.
+FORM_GAP_MIN = 2.5
+#: Share of each parameter's search box, about the fit-bag value, searched when a validation bag refits it.
+CONSISTENCY_BOX = 0.4
+#: Channels below this many floors after a model are not judged by the form check (noise-level).
+FORM_CHANNEL_MIN = 1.25
+#: Extra rounds of the fine grid of a ``polish`` fit (joint pairs), each at half the last spacing.
+ZOOM_ROUNDS = 2
+#: Points along each Newton step of a ``polish`` fit, as fractions of the step.
+LINE_FRACTIONS = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1.0, 1.25)
 
 
 def _log(progress, msg: str) -> None:
@@ -228,12 +255,18 @@ class Fit:
     evaluations: int = 0
 
 
-def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], rig: Rig, n_coarse: int | None = None) -> Fit:
+def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], rig: Rig, n_coarse: int | None = None,
+                  polish: bool = False) -> Fit:
     """Fit one candidate's parameters on the fit segments (batched grid search).
 
     1-D: 9 grid points, then 7 around the best, then a parabolic step (tip mass,
     whose every point needs a new mode search: 7, then 5).
     2-D: 5 x 5, then 5 x 5 around the best, then a parabolic step per axis.
+    ``polish``: the fine grid :data:`ZOOM_ROUNDS` times more, each around the
+    last best at the last grid's spacing (batched, as the rest), then Newton
+    steps on a quadratic model of the objective (:func:`_newton_polish`), for
+    objectives with a narrow diagonal valley, as two effects that mask each
+    other have, which one parabolic step per axis crosses instead of follows.
     """
     ps = cand.params
     dim = len(ps)
@@ -251,21 +284,25 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
     i = int(np.argmin(gaps))
     centre = pts[i]
     steps = [ax[1] - ax[0] for ax in axes]
-    # fine grid around the best cell
-    faxes = []
-    for d, p in enumerate(ps):
-        lo_u, hi_u = p.to_u(p.lo), p.to_u(p.hi)
-        a = max(lo_u, centre[d] - steps[d])
-        b = min(hi_u, centre[d] + steps[d])
-        faxes.append(np.linspace(a, b, nf))
-    fpts = np.array(np.meshgrid(*faxes, indexing="ij")).reshape(dim, -1).T
-    fvals = [[float(p.from_u(u)) for p, u in zip(ps, pt)] for pt in fpts]
-    fgaps, fpooled, _ = _objective([cand.spec(nominal, v) for v in fvals], preps, rig, robust)
-    evals += len(fvals)
-    J = (fgaps**2).reshape([nf] * dim)
-    j = np.unravel_index(int(np.argmin(J)), J.shape)
-    best_u = np.array([faxes[d][j[d]] for d in range(dim)])
-    best_J = float(J[j])
+    # fine grid around the best cell (``polish``: twice more, each around the last best at half the spacing)
+    for _ in range(ZOOM_ROUNDS + 1 if polish else 1):
+        faxes = []
+        for d, p in enumerate(ps):
+            lo_u, hi_u = p.to_u(p.lo), p.to_u(p.hi)
+            a = max(lo_u, centre[d] - steps[d])
+            b = min(hi_u, centre[d] + steps[d])
+            faxes.append(np.linspace(a, b, nf))
+        fpts = np.array(np.meshgrid(*faxes, indexing="ij")).reshape(dim, -1).T
+        fvals = [[float(p.from_u(u)) for p, u in zip(ps, pt)] for pt in fpts]
+        fgaps, fpooled, _ = _objective([cand.spec(nominal, v) for v in fvals], preps, rig, robust)
+        evals += len(fvals)
+        J = (fgaps**2).reshape([nf] * dim)
+        j = np.unravel_index(int(np.argmin(J)), J.shape)
+        best_u = np.array([faxes[d][j[d]] for d in range(dim)])
+        best_J = float(J[j])
+        centre, steps = best_u, [(f[1] - f[0]) for f in faxes]
+    if polish:
+        return _newton_polish(cand, nominal, preps, rig, fpts, J.reshape(-1), np.array(steps), evals)
     # parabolic step per axis through the best point and its neighbours; curvature -> sigma
     new_u = best_u.copy()
     curv = [None] * dim
@@ -305,6 +342,152 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
                 su = math.sqrt(2.0 * gobj**2 / (neff * curv[d]))
                 p = ps[d]
                 sig[d] = float(su * values[d]) if p.log else float(su)
+    return Fit(cand, values, sig, gfit, cand.spec(nominal, values), evals)
+
+
+def _total_sigma(cons: dict, curv: dict) -> tuple[dict, dict]:
+    """(curvature sigmas, total sigmas): the total adds in quadrature the sample spread (n - 1) of the
+    values the fit bag and each validation bag give alone, the part of the error that depends on the
+    excitation (on the development seeds the curvature alone held the truth in 15 of 36 95 % intervals,
+    with the spread 38 of 41)."""
+    total = {}
+    for name, v0 in cons["fit_bag"].items():
+        vals = [v0] + [r["values"][name] for r in cons["by_bag"]]
+        spread = float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
+        s0 = curv.get(name)
+        total[name] = math.hypot(s0 or 0.0, spread) if (s0 is not None or spread > 0) else None
+    return dict(curv), total
+
+
+def _narrowed(cand: Candidate, values, share: float = CONSISTENCY_BOX) -> Candidate:
+    """``cand`` with its search box cut to ``share`` of its width about ``values`` (search coordinates):
+    a refit that only has to say whether another bag agrees (a value at the cut edge is far off anyway)."""
+    ps = []
+    for p, v in zip(cand.params, values):
+        lo_u, hi_u = float(p.to_u(p.lo)), float(p.to_u(p.hi))
+        half = 0.5 * share * (hi_u - lo_u)
+        u = float(p.to_u(max(v, p.lo) if p.log else v))
+        a, b = max(lo_u, u - half), min(hi_u, u + half)
+        ps.append(replace(p, lo=float(p.from_u(a)), hi=float(p.from_u(b))))
+    return replace(cand, params=tuple(ps))
+
+
+def _consistency(cand: Candidate, values, sigma, nominal: ModelSpec, val_preps: list[Prepared], rig: Rig,
+                 n_coarse: int | None = None) -> dict:
+    """``cand`` refitted on each validation bag alone (its withheld segments), against the fit-bag values:
+    per bag the values, their sigmas and how many combined sigmas they lie from the fit bag's.
+
+    An effect of the rig has one value whatever the excitation; an effect stretched over a wrong model
+    (another beam) takes the value each excitation needs: a one-mode Ritz plant's strain gain comes out
+    0.906 on pulses and 0.866 on steps, 12 sigma apart, a real 1.09 strain gain 1.095 and 1.091."""
+    rows = []
+    zmax = None
+    local = _narrowed(cand, values)
+    for p in val_preps:
+        if p.role != "validate":
+            continue
+        q = replace(p, fit_idx=p.val_idx)
+        f = fit_candidate(local, nominal, [q], rig, None, polish=n_coarse is not None)
+        zs = {}
+        for par, v0, s0, v1, s1 in zip(cand.params, values, sigma, f.values, f.sigma):
+            if s0 is None or s1 is None or not (s0 > 0 or s1 > 0):
+                zs[par.name] = None
+                continue
+            zs[par.name] = round(abs(v1 - v0) / math.hypot(s0, s1), 2)
+        rows.append({"bag": p.rec.source, "values": {par.name: float(v) for par, v in zip(cand.params, f.values)},
+                     "sigma": {par.name: s for par, s in zip(cand.params, f.sigma)}, "z": zs,
+                     "fit_gap": round(f.fit_gap, 4)})
+        known = [z for z in zs.values() if z is not None]
+        if known:
+            zmax = max(known) if zmax is None else max(zmax, max(known))
+    return {"fit_bag": {par.name: float(v) for par, v in zip(cand.params, values)}, "by_bag": rows, "max_z": zmax}
+
+
+def _form_check(after: list[np.ndarray], nominal: list[np.ndarray], preps: list[Prepared]) -> dict:
+    """Each validation bag's channels with a model against the nominal one: the worst ratio of
+    channel gaps (after / nominal), over channels above :data:`FORM_CHANNEL_MIN` floors after.
+
+    An effect that is there brings every channel toward its floor; a vocabulary effect stretched
+    over a wrong structure (another beam model) buys one channel with another, and this ratio
+    says where: the bag, the channel, both gaps."""
+    worst = {"worst_ratio": 0.0, "bag": None, "channel": None, "nominal": None, "after": None}
+    for p, ra, rn in zip(preps, after, nominal):
+        for ch, a, n in zip(CHANNELS, gap_by_channel(ra), gap_by_channel(rn)):
+            if not (np.isfinite(a) and np.isfinite(n)) or n <= 0 or a < FORM_CHANNEL_MIN:
+                continue
+            if a / n > worst["worst_ratio"]:
+                worst = {"worst_ratio": round(float(a / n), 4), "bag": p.rec.source, "channel": ch,
+                         "nominal": round(float(n), 4), "after": round(float(a), 4)}
+    return worst
+
+
+def _quadratic(z: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares quadratic ``y ~ c + b.z + z.H.z / 2`` over points ``z`` (n, d): (b, H)."""
+    n, d = z.shape
+    pairs = [(i, k) for i in range(d) for k in range(i, d)]
+    A = np.column_stack([np.ones(n), z] + [z[:, i] * z[:, k] for i, k in pairs])
+    coef = np.linalg.lstsq(A, y, rcond=None)[0]
+    b = coef[1 : 1 + d]
+    H = np.zeros((d, d))
+    for (i, k), c in zip(pairs, coef[1 + d :]):
+        H[i, k] += c
+        H[k, i] += c
+    return b, H  # the diagonal got 2 c: the Hessian of c z_i^2
+
+
+def _newton_polish(cand, nominal, preps, rig, pts: np.ndarray, J: np.ndarray, steps: np.ndarray, evals: int,
+                   rounds: int = 3) -> Fit:
+    """Quadratic model of the objective over the last grid (and each new point), Newton steps to its
+    minimum; the Hessian gives the *marginal* uncertainty of each parameter (a masked pair's values
+    trade along a valley: the curvature along one axis alone would overstate how well each is known)."""
+    ps = cand.params
+    lo = np.array([float(p.to_u(p.lo)) for p in ps])
+    hi = np.array([float(p.to_u(p.hi)) for p in ps])
+    P, Y = [*pts], [*J]
+    k = int(np.argmin(Y))
+    best_u, best_J = np.array(P[k]), float(Y[k])
+    last = None
+    H = None
+    for _ in range(rounds):
+        z = (np.array(P) - best_u) / steps
+        near = np.argsort(Y)[: max(len(pts), 3 * len(ps) * len(ps))]
+        b, H = _quadratic(z[near], np.array(Y)[near])
+        try:
+            ok = bool(np.all(np.linalg.eigvalsh(H) > 0))
+        except np.linalg.LinAlgError:
+            ok = False
+        if not ok:
+            H = None
+            break
+        # along the Newton step, batched (the flat direction's curvature is the least well known)
+        step = np.linalg.solve(H, -b) * steps
+        us = [np.clip(best_u + t * step, lo, hi) for t in LINE_FRACTIONS]
+        vs = [[float(p.from_u(x)) for p, x in zip(ps, u)] for u in us]
+        g, pooled, per_all = _objective([cand.spec(nominal, v) for v in vs], preps, rig, cand.robust)
+        evals += len(vs)
+        P.extend(us)
+        Y.extend(float(x) ** 2 for x in g)
+        i = int(np.argmin(g))
+        if float(g[i]) ** 2 < best_J:
+            per = [None if r is None else r[i : i + 1] for r in per_all]
+            best_u, best_J, last = us[i], float(g[i]) ** 2, (float(pooled[i]), per)
+        else:
+            break
+    values = [float(p.from_u(x)) for p, x in zip(ps, best_u)]
+    if last is None:
+        gv, pooled, per = _objective([cand.spec(nominal, values)], preps, rig, cand.robust)
+        evals += 1
+        last = (float(pooled[0]), per)
+    gfit, per = last
+    sig: list[float | None] = [None] * len(ps)
+    if H is not None and per:
+        tau = _corr_length(next(r for r in per if r is not None)[0])
+        nres = sum(int(np.isfinite(r[0]).sum()) for r in per if r is not None)
+        neff = max(1.0, nres / tau)
+        cov_z = 2.0 * best_J / neff * np.linalg.inv(H)  # in grid steps; J(z) = gap^2
+        for d, p in enumerate(ps):
+            su = math.sqrt(max(cov_z[d, d], 0.0)) * steps[d]
+            sig[d] = float(su * values[d]) if p.log else float(su)
     return Fit(cand, values, sig, gfit, cand.spec(nominal, values), evals)
 
 
@@ -451,31 +634,105 @@ def diagnose(
                 "units": {p.name: p.unit for p in c.params},
                 "fit_gap": round(f.fit_gap, 4),
                 "share_closed": _share(gap_before, float(vgaps[i + 1]), floor_val),
+                "form": _form_check(val_res[c.effect], val_res["nominal"], val_preps),
             }
         )
     ranking.sort(key=lambda d: d["gap_after"])
     best = ranking[0]
-    # the best two together
+    # two effects at once: the pairs among the best singles, refitted jointly (gap/pairs.py)
+    pair_rows: list[dict] = []
+    pair_specs: dict[str, ModelSpec] = {}
+    pair_fits: dict[str, PairFit] = {}
+    if gap_before > NONE_MARGIN * floor_val and len(ranking) >= 2:
+        # screen: every other effect fitted on top of the best single; the best PAIR_TOP - 1 of the screen
+        # by fit gap, and the pair of the next two singles, are then refitted jointly
+        first = fits[ranking[0]["effect"]]
+        screened = []
+        for r in ranking[1:]:
+            b = fits[r["effect"]].candidate
+            if compatible(first.candidate, b):
+                if len(first.candidate.params) + len(b.params) == 2:  # masked pairs need both at once
+                    fb = fit_candidate(joint_candidate(first.candidate, b), nominal, fit_preps, rig)
+                else:
+                    fb = fit_candidate(b, first.spec, fit_preps, rig)
+                screened.append((fb.fit_gap, first, fits[r["effect"]], fb.spec))
+        # the screen's best by fit gap (choosing on the withheld data too was tried: it let a 0.994 strain
+        # gain ride on a true tip mass, the withheld data then no longer an independent judge of the pair)
+        todo = [(a, b) for _, a, b, _ in sorted(screened, key=lambda x: x[0])[: PAIR_TOP - 1]]
+        if len(ranking) >= 3:
+            a, b = fits[ranking[1]["effect"]], fits[ranking[2]["effect"]]
+            if compatible(a.candidate, b.candidate):
+                todo.append((a, b))
+        # and the pairs that can mask one another (one signal, gap/pairs.py), whatever the singles say
+        todo += [(fits[a.effect], fits[b.effect]) for a, b in masking_pairs([f.candidate for f in fits.values()])]
+        for a, b in todo:
+            name = "+".join(sorted((a.candidate.effect, b.candidate.effect)))
+            if name in pair_fits:
+                continue
+            t0 = time.perf_counter()
+            pf = fit_pair(a.candidate, b.candidate, a.values, nominal,
+                          lambda c, base, n=None: fit_candidate(c, base, fit_preps, rig, n, polish=n is not None))
+            spec = pf.spec.with_(label=name)
+            pair_fits[name], pair_specs[name] = pf, spec
+            _log(progress, f"  fitted pair {name:<34} fit gap {pf.fit_gap:.2f}  ({pf.evaluations} variants, "
+                           f"{time.perf_counter() - t0:.1f} s)")
+        if pair_specs:
+            names = list(pair_specs)
+            g, pper = _score([pair_specs[n] for n in names], val_preps, "val", rig)
+            for k, n in enumerate(names):
+                pf = pair_fits[n]
+                val_res[n] = [r[k] for r in pper if r is not None]
+                pair_rows.append({
+                    "effects": pf.names,  # most important first: the better single first
+                    "effect": n,
+                    "gap_after": round(float(g[k]), 4),
+                    "params": {**{p.name: float(v) for p, v in zip(pf.first.params, pf.values_first)},
+                               **{p.name: float(v) for p, v in zip(pf.second.params, pf.values_second)}},
+                    "param_sigma": dict(zip([p.name for p in pf.first.params + pf.second.params],
+                                            pf.sigma or [None] * (len(pf.first.params) + len(pf.second.params)))),
+                    "fit_gap": round(pf.fit_gap, 4),
+                    "share_closed": _share(gap_before, float(g[k]), floor_val),
+                    "form": _form_check(val_res[n], val_res["nominal"], val_preps),
+                })
+            pair_rows.sort(key=lambda d: d["gap_after"])
+    best_pair = pair_rows[0] if pair_rows else None
+    need = best["gap_after"] - PAIR_MIN_GAIN * max(best["gap_after"] - floor_val, 0.0)
+    pair_earns = best_pair is not None and best_pair["gap_after"] <= need and best["gap_after"] > NONE_MARGIN * floor_val
     combo = None
-    combo_spec = None
-    if len(ranking) >= 2:
-        a, b = fits[ranking[0]["effect"]], fits[ranking[1]["effect"]]
-        if not (a.candidate.family == "hub" and b.candidate.family == "hub" and "hub_stiction" not in (a.candidate.effect, b.candidate.effect)):
-            cs = b.candidate.spec(a.spec, b.values)
-            g, _ = _score([cs], val_preps, "val", rig)
-            combo = {
-                "effects": [a.candidate.effect, b.candidate.effect],
-                "gap_after": round(float(g[0]), 4),
-                "beats_best": bool(g[0] < 0.95 * best["gap_after"]),
-            }
-            combo_spec = cs
+    if best_pair is not None:
+        combo = {"effects": best_pair["effects"], "gap_after": best_pair["gap_after"],
+                 "beats_best": bool(pair_earns), "needed": round(need, 4)}
+    combo_spec = pair_specs[best_pair["effect"]] if pair_earns else None
+    # is the explanation a constant of the rig? its parameters refitted on each validation bag alone
+    consistency = {}
+    if gap_before > NONE_MARGIN * floor_val:
+        t0 = time.perf_counter()
+        bf = fits[best["effect"]]
+        consistency[best["effect"]] = _consistency(bf.candidate, bf.values, bf.sigma, nominal, val_preps, rig)
+        if pair_earns and len(pair_fits[best_pair["effect"]].first.params + pair_fits[best_pair["effect"]].second.params) == 2:
+            pf = pair_fits[best_pair["effect"]]
+            consistency[best_pair["effect"]] = _consistency(
+                joint_candidate(pf.first, pf.second), pf.values_first + pf.values_second, pf.sigma or [None, None],
+                nominal, val_preps, rig, JOINT_GRID)
+        _log(progress, "  refitted on each validation bag: " + "; ".join(
+            f"{k} {c['max_z']:.1f} sigma apart at most" for k, c in consistency.items() if c.get("max_z") is not None)
+            + f" ({time.perf_counter() - t0:.1f} s)")
     excess = gap_before / floor_val if floor_val > 0 else float("inf")
     share = _share(gap_before, best["gap_after"], floor_val)
     if gap_before <= NONE_MARGIN * floor_val:
         effect, reason = "none", f"the nominal gap {gap_before:.2f} is within {NONE_MARGIN:.2f} x the floor {floor_val:.2f}"
+    elif pair_earns and (_share(gap_before, best_pair["gap_after"], floor_val) or 0.0) >= MIN_SHARE:
+        effect = best_pair["effect"]
+        pshare = _share(gap_before, best_pair["gap_after"], floor_val)
+        reason = (f"{' + '.join(best_pair['effects'])} refitted together close {pshare:.0%} of the above-floor gap; "
+                  f"the pair earns its second effect on withheld data ({best_pair['gap_after']:.2f} against "
+                  f"{best['effect']} alone {best['gap_after']:.2f}, needed <= {need:.2f})")
     elif share is not None and share >= MIN_SHARE:
         effect = best["effect"]
         reason = f"{effect} closes {share:.0%} of the above-floor gap (runner-up {ranking[1]['effect']} {ranking[1]['gap_after']:.2f})"
+        if best_pair is not None:
+            reason += (f"; the best pair ({' + '.join(best_pair['effects'])}, {best_pair['gap_after']:.2f}) does not "
+                       f"earn a second effect (needed <= {need:.2f})")
     elif gap_before <= UNEXPLAINED_MIN * floor_val:
         effect = "none"
         reason = (
@@ -485,8 +742,41 @@ def diagnose(
     else:
         effect = "unexplained"
         reason = f"the best candidate ({best['effect']}) closes only {0 if share is None else share:.0%} of the above-floor gap"
-    gap_after = gap_before if effect in ("none", "unexplained") else best["gap_after"]
-    winner_spec = fits[effect].spec if effect in fits else None
+    # model-form honesty: an explanation whose value depends on the bag is not an effect of the rig
+    cons = consistency.get(effect)
+    e_gap = (best_pair["gap_after"] if best_pair is not None and effect == best_pair["effect"]
+             else next((r["gap_after"] for r in ranking if r["effect"] == effect), None))
+    if (cons is not None and cons.get("max_z") is not None and cons["max_z"] > CONSISTENCY_MAX_Z
+            and e_gap is not None and e_gap > FORM_GAP_MIN * floor_val):
+        row = max(cons["by_bag"], key=lambda r: max([z for z in r["z"].values() if z is not None], default=0.0))
+        par = max((k for k, z in row["z"].items() if z is not None), key=lambda k: row["z"][k])
+        reason = (f"{effect} would close the gap ({reason}), but it is not a constant of the rig: refitted on "
+                  f"{row['bag']} alone its {par} is {row['values'][par]:.4g} against {cons['fit_bag'][par]:.4g} on the "
+                  f"fit bag, {row['z'][par]:.1f} sigma apart (more than {CONSISTENCY_MAX_Z:g}), and it leaves "
+                  f"{e_gap:.2f} floors (more than {FORM_GAP_MIN:g}): the structure of the model is off, not one of "
+                  f"its parameters")
+        form = (best_pair["form"] if best_pair is not None and effect == best_pair["effect"]
+                else next((r["form"] for r in ranking if r["effect"] == effect), None))
+        if form and form.get("channel"):
+            reason += (f"; with it, the worst channel is {form['channel']} of {form['bag']} "
+                       f"({form['nominal']:.2f} -> {form['after']:.2f} floors)")
+        effect = "unexplained" if gap_before > UNEXPLAINED_MIN * floor_val else "none"
+    # intervals: the curvature's sigma and the spread of the values the bags give, together
+    sig_curv = None
+    sig_total = None
+    cons = consistency.get(effect)
+    if cons is not None:
+        sig_curv, sig_total = _total_sigma(cons, best_pair["param_sigma"] if best_pair is not None and effect == best_pair["effect"]
+                                           else next((r["param_sigma"] for r in ranking if r["effect"] == effect), {}))
+    is_pair = best_pair is not None and effect == best_pair["effect"]
+    gap_after = gap_before if effect in ("none", "unexplained") else (best_pair["gap_after"] if is_pair else best["gap_after"])
+    winner_spec = fits[effect].spec if effect in fits else (pair_specs[effect] if is_pair else None)
+    if is_pair:
+        params = best_pair["params"]
+        sig = best_pair["param_sigma"]
+    else:
+        params = best["params"] if effect == best["effect"] else {}
+        sig = best["param_sigma"] if effect == best["effect"] else {}
     verdict = {
         "effect": effect,
         "gap_before": round(gap_before, 4),
@@ -495,9 +785,13 @@ def diagnose(
         "shrink": round(1.0 - gap_after / gap_before, 4) if gap_before > 0 else 0.0,
         "share_closed": _share(gap_before, gap_after, floor_val),
         "excess_over_floor": round(excess, 4),
-        "params": best["params"] if effect == best["effect"] else {},
-        "param_sigma": best["param_sigma"] if effect == best["effect"] else {},
+        "effects": (list(best_pair["effects"]) if is_pair else [] if effect in ("none", "unexplained") else [effect]),
+        "params": params,
+        "param_sigma": sig_total if sig_total is not None else sig,
+        "param_sigma_curvature": sig_curv if sig_curv is not None else sig,
+        "sigma_from": ("curvature and the spread over the bags" if sig_total is not None else "curvature only"),
         "reason": reason,
+        "form": (best_pair["form"] if is_pair else next((r["form"] for r in ranking if r["effect"] == effect), None)),
         "measured_on": [p.rec.source + ("" if p.role == "validate" else " (withheld segments)") for p in val_preps],
     }
     if combo is not None:
@@ -505,7 +799,9 @@ def diagnose(
     doc = {
         "verdict": verdict,
         "ranking": ranking,
-        "localization": _localization(preps, rig, fits.get(effect)),
+        "pairs": pair_rows,
+        "consistency": consistency,
+        "localization": _localization(preps, rig, None if winner_spec is None else (effect, winner_spec)),
         "metric": {
             "name": "pooled normalized multi-step-ahead prediction RMS",
             "definition": "sqrt(sum over valid (channel, sample) of ((reading - prediction) / sigma_channel)^2 / count); "
@@ -523,7 +819,7 @@ def diagnose(
         "elapsed_s": round(time.perf_counter() - t_start, 2),
     }
     _log(progress, f"verdict: {effect} ({reason}); gap {gap_before:.2f} -> {gap_after:.2f}, floor {floor_val:.2f}")
-    return Diagnosis(doc, preps, fits, winner_spec, combo_spec if combo and combo["beats_best"] else None, rig, val_res)
+    return Diagnosis(doc, preps, fits, winner_spec, combo_spec, rig, val_res)
 
 
 def _sig(rig):
@@ -539,7 +835,9 @@ def _share(before: float, after: float, floor: float):
     return round(float((before - after) / den), 4)
 
 
-def _localization(preps: list[Prepared], rig: Rig, winner: Fit | None) -> dict:
+def _localization(preps: list[Prepared], rig: Rig, winner: tuple[str, ModelSpec] | None) -> dict:
+    """Where the gap lives: by bag and channel, time window and regime, and mode frequency (nominal
+    against ``winner``, the verdict's (name, model), when there is one)."""
     by_channel = []
     by_window = []
     by_mode = []
@@ -572,8 +870,8 @@ def _localization(preps: list[Prepared], rig: Rig, winner: Fit | None) -> dict:
                     "role": "fit" if s in set(p.fit_idx.tolist()) else "withheld",
                 }
             )
-        names = ["nominal"] + ([winner.candidate.effect] if winner is not None else [])
-        specs = [nominal_spec(rig)] + ([winner.spec] if winner is not None else [])
+        names = ["nominal"] + ([winner[0]] if winner is not None else [])
+        specs = [nominal_spec(rig)] + ([winner[1]] if winner is not None else [])
         wins = _windows_modes(p, predict(specs, p.rec, p.est, p.seg), names)
         by_mode.append({"bag": p.rec.source, "models": names, "summary": _mode_summary(wins, names), "windows": wins})
     # regime summary pooled over bags

@@ -63,11 +63,27 @@ def write_report(diagnosis, out_dir: str | Path) -> Path:
     ]
     if v.get("params"):
         sig = v.get("param_sigma") or {}
-        md.append("Fitted parameters: " + ", ".join(f"`{k}` = {x:.5g}" + (f" ± {sig[k]:.2g}" if sig.get(k) else "") for k, x in v["params"].items()))
+        md.append("Fitted parameters (1 sigma, " + v.get("sigma_from", "curvature only") + "): "
+                  + ", ".join(f"`{k}` = {x:.5g}" + (f" ± {sig[k]:.2g}" if sig.get(k) else "") for k, x in v["params"].items()))
         md.append("")
     if v.get("best_two"):
         b = v["best_two"]
-        md.append(f"Best two together ({' + '.join(b['effects'])}): gap {b['gap_after']:.3f}" + (" — beats the best one." if b["beats_best"] else " — no better than the best one."))
+        md.append(f"Best pair, refitted jointly ({' + '.join(b['effects'])}): gap {b['gap_after']:.3f}"
+                  + (" — earns its second effect." if b["beats_best"] else
+                     f" — does not earn its second effect (it needed <= {b.get('needed', float('nan')):.3f})."))
+        md.append("")
+    cons = doc.get("consistency") or {}
+    if cons:
+        md += ["## Is the explanation a constant of the rig?", "",
+               "Each explanation refitted on each validation bag alone: an effect of the rig gives one value whatever "
+               "the excitation; one stretched over a wrong structure gives what each bag needs.", "",
+               "| explanation | bag | values (± 1 sigma) | sigmas from the fit bag's |", "| --- | --- | --- | --- |"]
+        for name, c in cons.items():
+            md.append(f"| {name} | fit bag | " + ", ".join(f"{k} = {x:.5g}" for k, x in c["fit_bag"].items()) + " | |")
+            for r in c["by_bag"]:
+                md.append(f"| | {r['bag']} | " + ", ".join(
+                    f"{k} = {x:.5g}" + (f" ± {r['sigma'][k]:.2g}" if r['sigma'].get(k) else "") for k, x in r["values"].items())
+                    + " | " + ", ".join(f"{z:.1f}" if z is not None else "-" for z in r["z"].values()) + " |")
         md.append("")
     md += [
         "## The metric",
