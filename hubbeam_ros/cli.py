@@ -189,14 +189,19 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
 def _cmd_gap_benchmark(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .gap.benchmark import format_report, run_benchmark
+    from .gap.benchmark import HELD_OUT_SEED, format_report, run_benchmark
 
     def progress(msg: str) -> None:
         print(f"gap-benchmark: {msg}", file=sys.stderr, flush=True)
 
     labels = tuple(x.strip() for x in args.labels.split(",") if x.strip()) if args.labels else None
-    summary = run_benchmark(cases=args.cases, seed=args.seed, out=args.out, duration=args.duration, progress=progress,
+    if args.held_out and args.seed is not None:
+        raise SystemExit("gap-benchmark: --held-out fixes the seeds; give --held-out or --seed, not both")
+    seed = HELD_OUT_SEED if args.held_out else (args.seed or 0)
+    summary = run_benchmark(cases=args.cases, seed=seed, out=args.out, duration=args.duration, progress=progress,
                             labels=labels)
+    summary["seeds"] = (f"held out ({seed} to {seed + args.cases - 1}, fixed in gap/benchmark.py before they were run)"
+                        if args.held_out else f"{seed} to {seed + args.cases - 1} (development seeds)")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(summary, indent=2))
@@ -384,9 +389,12 @@ def build_parser() -> argparse.ArgumentParser:
     dg.set_defaults(func=_cmd_diagnose)
 
     gb = sub.add_parser("gap-benchmark", help="diagnose stand-in cases with hidden effects; confusion matrix and shrink")
-    gb.add_argument("--cases", type=int, default=36, help="number of cases, cycling through the vocabulary (default 36: 3 each)")
+    gb.add_argument("--cases", type=int, default=51, help="number of cases, cycling through the vocabulary, the two-effect labels "
+                    "and the independent generators (default 51: 3 each)")
     gb.add_argument("--labels", default=None, metavar="A,B,...", help="cycle through these labels only (e.g. unexplained,none)")
-    gb.add_argument("--seed", type=int, default=0, help="seed of the first case (default 0)")
+    gb.add_argument("--seed", type=int, default=None, help="seed of the first case (default 0: the development seeds)")
+    gb.add_argument("--held-out", action="store_true",
+                    help="the held-out seeds (gap/benchmark.py HELD_OUT_SEED), never used while the method was developed")
     gb.add_argument("--out", default=None, metavar="DIR", help="keep the cases' bags here (default: a temporary directory)")
     gb.add_argument("--json", default=None, metavar="FILE", help="write the per-case results and the summary")
     gb.add_argument("--duration", type=float, default=30.0, help="seconds per bag (default 30)")

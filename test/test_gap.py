@@ -164,7 +164,7 @@ def test_datasheet_rig_scores_at_the_floor_and_is_none():
     val = _record({"friction": {"law": "nominal"}}, _pulses(9000, 5), 6)
     d = diagnose(fit, [val], effects=("motor_gain", "coulomb_friction", "strain_gain"))
     v = d.doc["verdict"]
-    assert v["effect"] == "none"
+    assert v["effect"] == "none" and v["effects"] == []
     assert 0.6 < v["gap_before"] < 1.25
 
 
@@ -185,8 +185,25 @@ def test_each_family_is_found_and_shrinks(label, rig_over, settings, effects, ke
     val = _record(st, _pulses(10000, 9), 10, rig_over)
     d = diagnose(fit, [val], effects=effects)
     v = d.doc["verdict"]
-    assert v["effect"] == label, d.doc["ranking"]
+    assert v["effect"] == label, (d.doc["ranking"], d.doc["pairs"])
+    assert v["effects"] == [label]  # no second effect where there is one: a pair must earn it on withheld data
     assert v["params"][key] == pytest.approx(truth, abs=tol)
+    assert v["shrink"] > 0.7
+
+
+def test_two_effects_at_once_are_named_together_refitted_jointly():
+    """A 1.1 motor gain with a 0.2 V dead band (tried by a new user: `unexplained` before, the best two at
+    12.7 with each value fitted alone): the pair, refitted jointly, is the verdict, both values come back
+    and the withheld gap shrinks by more than 70 %."""
+    st = {"friction": {"law": "nominal"}, "effects": {"motor_gain": 1.1, "deadzone": 0.2}}
+    fit = _record(st, _pulses(10000, 21), 22)
+    val = _record(st, _pulses(10000, 23), 24)
+    d = diagnose(fit, [val], effects=("motor_gain", "actuator_deadzone", "coulomb_friction", "strain_gain"))
+    v = d.doc["verdict"]
+    assert v["effect"] == "actuator_deadzone+motor_gain", (d.doc["ranking"], d.doc["pairs"])
+    assert sorted(v["effects"]) == ["actuator_deadzone", "motor_gain"]
+    assert v["params"]["gain"] == pytest.approx(1.1, abs=0.03)
+    assert v["params"]["deadzone"] == pytest.approx(0.2, abs=0.05)
     assert v["shrink"] > 0.7
 
 
@@ -225,6 +242,29 @@ def test_benchmark_cases_are_reproducible_and_cover_the_vocabulary():
     assert np.abs(v).max() < 0.02 and abs(th0) < 3e-4  # millivolt sweeps, spot starts on the PSD
 
 
+def test_benchmark_labels_held_out_seeds_and_interval_coverage():
+    """The default cycle holds every vocabulary entry, the two-effect labels and the independent
+    generators (whose right verdict is their own); the held-out seeds are the ones fixed before they
+    were first run (changing them would hide an overfit); coverage counts an interval only when the
+    truth lies within 1.96 sigma, and keeps values without a sigma apart."""
+    from hubbeam_ros.gap import benchmark as B
+
+    labels = B.all_labels()
+    assert set(B.CLASSES) <= set(labels) and set(B.PAIR_CLASSES) <= set(labels) and "ritz_plant" in labels
+    assert B.expected_verdict("ritz_plant") == "unexplained" and B.expected_verdict("motor_gain") == "motor_gain"
+    assert all("+".join(sorted(p.split("+"))) == p for p in B.PAIR_CLASSES)  # as the verdict names them
+    assert B.HELD_OUT_SEED == 880_000
+    o, st, truth = B.draw_case("actuator_deadzone+motor_gain", 4)
+    assert set(truth) == {"actuator_deadzone", "motor_gain"} and {"deadzone", "motor_gain"} <= set(st["effects"])
+    rows = [
+        {"correct": True, "truth": {"gain": 1.10}, "params": {"gain": 1.12}, "param_sigma": {"gain": 0.01}},  # 2.0 sigma: out
+        {"correct": True, "truth": {"gain": 1.10}, "params": {"gain": 1.11}, "param_sigma": {"gain": 0.01}},  # in
+        {"correct": True, "truth": {"m": {"gain": 0.9}}, "params": {"gain": 0.9}, "param_sigma": {"gain": None}},
+        {"correct": False, "truth": {"gain": 1.10}, "params": {"gain": 2.0}, "param_sigma": {"gain": 0.01}},  # not counted
+    ]
+    assert B.coverage(rows) == {"gain": {"intervals": 2, "covered": 1, "no_sigma": 1, "rate": 0.5}}
+
+
 def test_an_effect_outside_the_library_is_unexplained():
     """Stiffer beams (E + 30 %: every beam mode 14 % higher) are no effect of the vocabulary: the
     nominal gap is far above the floor and the closest candidates (tip mass, damping) close well
@@ -238,6 +278,40 @@ def test_an_effect_outside_the_library_is_unexplained():
     assert v["gap_before"] > 3.0
     assert v["effect"] == "unexplained", d.doc["ranking"]
     assert v["gap_after"] == v["gap_before"]
+
+
+def test_an_explanation_over_another_beam_model_is_not_a_constant_of_the_rig():
+    """The one-mode Rayleigh-Ritz plant of examples/ (written apart from this package's physics, no
+    effect added), against a real 0.93 strain gain on the same excitations: refitted on the
+    validation bag alone, the Ritz plant's strain gain (alone, and with a tip mass) lands more than
+    CONSISTENCY_MAX_Z sigmas from its fit-bag value (it is what each excitation needs, not a
+    constant of the rig); the real one within it. (Whether that turns the verdict to unexplained also
+    depends on the gap left, FORM_GAP_MIN: on these 20 s bags the pair leaves 2.49 floors, just under
+    2.5, and stays the verdict; the benchmark reports the verdicts.)"""
+    from examples.rayleigh_ritz_plant import make_plant
+
+    from hubbeam_ros.gap.diagnosis import CONSISTENCY_MAX_Z
+
+    def recs(make):
+        out = []
+        for kind, seed in (("pulses", 31), ("steps", 32)):
+            v, th0 = excitation(kind, seed, 20.0)
+            o = simulate(make(), v, RIG.dt, hub_angle=th0)
+            out.append(recording_from_outputs(RIG, o, v, np.random.default_rng(seed), source=f"{kind}"))
+        return out
+
+    effects = ("strain_gain", "tip_mass", "motor_gain")
+    ritz = recs(lambda: make_plant(load_rig_dict(), 0))
+    d = diagnose(ritz[0], ritz[1:], effects=effects)
+    assert d.doc["verdict"]["gap_before"] > 3.0
+    cons = d.doc["consistency"]
+    assert "strain_gain" in cons and "strain_gain+tip_mass" in cons, cons
+    assert all(c["max_z"] > CONSISTENCY_MAX_Z for c in cons.values()), cons
+    real = recs(lambda: standin_from_settings(RIG, {"friction": {"law": "nominal"}, "effects": {"strain_gain": 0.93}}))
+    d = diagnose(real[0], real[1:], effects=effects)
+    assert d.doc["verdict"]["effect"] == "strain_gain", d.doc["verdict"]["reason"]
+    assert d.doc["consistency"]["strain_gain"]["max_z"] < CONSISTENCY_MAX_Z, d.doc["consistency"]
+    assert d.doc["verdict"]["param_sigma"]["strain_gain"] >= d.doc["verdict"]["param_sigma_curvature"]["strain_gain"]
 
 
 def test_one_bag_is_split_into_fit_and_withheld_windows():

@@ -33,11 +33,12 @@ from ..rig.params import load_rig, load_rig_dict, with_overrides
 from ..rig.plant import simulate
 from ..rig.sensors import Dac
 from ..rig.standin import draw_friction, standin_from_settings
+from ..plugins import load_factory
 from .candidates import VOCABULARY
 from .diagnosis import diagnose
-from .recording import recording_from_bag, recording_from_outputs, write_bag
+from .recording import Recording, recording_from_bag, recording_from_outputs, write_bag
 
-__all__ = ["CLASSES", "RANGES", "draw_case", "excitation", "run_benchmark", "format_report"]
+__all__ = ["CLASSES", "PAIR_CLASSES", "RANGES", "draw_case", "excitation", "run_benchmark", "format_report"]
 
 #: Benchmark labels: every vocabulary entry. An 'unexplained' case hides an effect that is not
 #: in the library (the beams' bending stiffness), so no candidate should close its gap.
@@ -64,8 +65,56 @@ def _two_sided(rng, lo_band, hi_band) -> float:
     return float(rng.uniform(*lo_band) if rng.random() < 0.5 else rng.uniform(*hi_band))
 
 
+#: Cases from generators that share no model code with the candidates: label -> (plant plug-in
+#: ``MODULE:FACTORY``, the right verdict). The one-mode Rayleigh-Ritz plant of ``examples/`` is
+#: another beam model, whose gap no vocabulary effect should claim.
+INDEPENDENT = {
+    "ritz_plant": ("examples.rayleigh_ritz_plant:make_plant", "unexplained"),
+}
+
+#: The first seed of the held-out cases (``--held-out``): fixed on 2026-12-18, before any of its
+#: cases was run, and never to be used while the method is developed (or changed: a new set of
+#: held-out seeds needs a new constant, and the old results stay comparable).
+HELD_OUT_SEED = 880_000
+
+
+def all_labels() -> tuple[str, ...]:
+    """The default cycle: every vocabulary entry, the two-effect labels, the independent generators."""
+    return CLASSES + PAIR_CLASSES + tuple(INDEPENDENT)
+
+
+def expected_verdict(label: str) -> str:
+    """The right verdict for a benchmark label (an independent generator's is its own)."""
+    return INDEPENDENT[label][1] if label in INDEPENDENT else label
+
+
+#: Two-effect labels (``a+b``, alphabetical, as the verdict names them): counted right only when both are.
+PAIR_CLASSES = (
+    "actuator_deadzone+motor_gain",
+    "hub_stiction+strain_gain",
+    "input_delay+tip_mass",
+    "modal_damping+motor_gain",
+)
+
+
 def draw_case(label: str, seed: int) -> tuple[dict, dict, dict]:
-    """(rig overrides, stand-in settings, truth) for one case."""
+    """(rig overrides, stand-in settings, truth) for one case; ``a+b`` draws both effects (independently)."""
+    if "+" in label:
+        over: dict = {}
+        settings: dict = {"friction": {"law": "nominal"}, "effects": {}}
+        truth: dict = {}
+        for k, part in enumerate(sorted(label.split("+"))):
+            o, st, tr = _draw_one(part, seed * 7 + 101 * (k + 1))
+            over.update(o)
+            if part in ("hub_stiction", "coulomb_friction", "viscous_friction"):  # the hub's friction settings
+                settings["friction"] = dict(st["friction"])
+            settings["effects"].update(st["effects"])
+            truth[part] = tr
+        return over, settings, truth
+    return _draw_one(label, seed)
+
+
+def _draw_one(label: str, seed: int) -> tuple[dict, dict, dict]:
     rig = load_rig()
     rng = np.random.default_rng([int(seed), 0xB3])
     over: dict = {}
@@ -196,23 +245,55 @@ def _closed_loop(plant, rig, seed: int, duration: float):
     return volt, outs
 
 
+def closed_loop_recording(plant, seed: int, duration: float, source: str) -> Recording:
+    """A pointing run as the lab records one: the loop's controllers and sensors built from the *nominal*
+    rig (what the lab has), and the bag holding the readings the loop used, so that the command is
+    correlated with the recorded sensor noise, as on the bench (never re-sensed after the run)."""
+    from ..control.closed_loop import run_closed_loop
+
+    rig = load_rig()
+    res = run_closed_loop(plant, rig, seed=seed, duration=duration, initial_angle=0.05)
+    return Recording(
+        t=np.arange(len(res.voltage)) * rig.dt,
+        voltage=np.asarray(res.voltage, dtype=float),
+        encoder=np.asarray(res.encoder, dtype=float),
+        strain_a=np.asarray(res.strain_a_meas, dtype=float),
+        strain_b=np.asarray(res.strain_b_meas, dtype=float),
+        psd_x=np.asarray(res.psd_x, dtype=float),
+        psd_valid=np.asarray(res.psd_valid, dtype=bool),
+        source=source,
+    )
+
+
 def make_case_bags(label: str, seed: int, out: Path, duration: float = 30.0, storage: str = "mcap") -> dict:
     """Simulate one case on its three excitations and write its bags under ``out``."""
-    over, settings, truth = draw_case(label, seed)
-    rig_d = with_overrides(load_rig_dict(), over) if over else load_rig_dict()
-    rig_true = load_rig(rig_d)
+    if label in INDEPENDENT:
+        spec = INDEPENDENT[label][0]
+        factory = load_factory(spec, "benchmark generator")
+        over, settings, truth = {}, {}, {"generator": spec}
+        rig_d = load_rig_dict()
+        rig_true = load_rig(rig_d)
+
+        def new_plant():
+            return factory(load_rig_dict(), int(seed))
+    else:
+        over, settings, truth = draw_case(label, seed)
+        rig_d = with_overrides(load_rig_dict(), over) if over else load_rig_dict()
+        rig_true = load_rig(rig_d)
+
+        def new_plant():
+            return standin_from_settings(rig_true, settings)
     sensor_rig = load_rig()
     bags = {}
     for role, kind in (("fit", "pulses"), ("val1", "steps"), ("val2", "closed_loop")):
-        plant = standin_from_settings(rig_true, settings)
         rng = np.random.default_rng([int(seed), {'fit': 11, 'val1': 12, 'val2': 13}[role]])
+        src = f"{label}-{seed}-{role}"
         if kind == "closed_loop":
-            volt, outs = _closed_loop(plant, rig_true, seed, duration)
+            rec = closed_loop_recording(new_plant(), int(seed) * 7 + 13, duration, src)
         else:
             volt, th0 = excitation(kind, seed, duration)
-            plant = standin_from_settings(rig_true, settings)
-            outs = simulate(plant, volt, rig_true.dt, hub_angle=th0)
-        rec = recording_from_outputs(sensor_rig, outs, volt, rng, source=f"{label}-{seed}-{role}")
+            outs = simulate(new_plant(), volt, rig_true.dt, hub_angle=th0)
+            rec = recording_from_outputs(sensor_rig, outs, volt, rng, source=src)
         path = out / f"case{seed:03d}_{label}_{role}"
         write_bag(rec, path, storage=storage if role != "val1" else "sqlite3")
         bags[role] = {"path": str(path), "excitation": kind}
@@ -220,7 +301,7 @@ def make_case_bags(label: str, seed: int, out: Path, duration: float = 30.0, sto
 
 
 def run_benchmark(
-    cases: int = 33,
+    cases: int = 51,
     seed: int = 0,
     out: str | Path | None = None,
     duration: float = 30.0,
@@ -228,10 +309,11 @@ def run_benchmark(
     labels: tuple[str, ...] | None = None,
 ) -> dict:
     """Generate ``cases`` cases (labels cycling through :data:`CLASSES`, or ``labels``), diagnose each, summarise."""
-    cycle = tuple(labels) if labels else CLASSES
-    unknown = set(cycle) - set(CLASSES)
+    cycle = tuple(labels) if labels else all_labels()
+    known = all_labels()
+    unknown = set(cycle) - set(known)
     if unknown:
-        raise ValueError(f"unknown benchmark label(s) {', '.join(sorted(unknown))}; labels: {', '.join(CLASSES)}")
+        raise ValueError(f"unknown benchmark label(s) {', '.join(sorted(unknown))}; labels: {', '.join(known)}")
     tmp = None
     if out is None:
         tmp = tempfile.mkdtemp(prefix="hubbeam-gap-bench-")
@@ -261,12 +343,19 @@ def run_benchmark(
                 "label": label,
                 "truth": case["truth"],
                 "verdict": v["effect"],
-                "correct": v["effect"] == label,
+                "expected": expected_verdict(label),
+                "correct": v["effect"] == expected_verdict(label),
                 "gap_before": v["gap_before"],
                 "gap_after": v["gap_after"],
                 "floor": v["floor"],
                 "shrink": v["shrink"],
                 "params": v["params"],
+                "effects": v.get("effects"),
+                "param_sigma": v.get("param_sigma"),
+                "form": v.get("form"),
+                "best_form": d.doc["ranking"][0].get("form"),
+                "best_pair": (d.doc.get("pairs") or [None])[0],
+                "consistency_z": {k: c.get("max_z") for k, c in (d.doc.get("consistency") or {}).items()},
                 "runner_up": d.doc["ranking"][1]["effect"] if len(d.doc["ranking"]) > 1 else None,
                 "best": d.doc["ranking"][0]["effect"],
                 "t_generate_s": round(t_gen, 2),
@@ -290,15 +379,50 @@ def run_benchmark(
     return summarise(rows)
 
 
+def _truth_values(truth: dict) -> dict:
+    """The truth's parameter values by name (a pair's truth is one dict per effect)."""
+    out = {}
+    for k, v in truth.items():
+        if isinstance(v, dict):
+            out.update(_truth_values(v))
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            out[k] = float(v)
+    return out
+
+
+def coverage(rows: list[dict], z: float = 1.96) -> dict:
+    """Per parameter, over the right verdicts: how often ``value +- z sigma`` holds the truth (95 %
+    stated for z = 1.96), with the number of intervals; a parameter without a sigma is counted apart."""
+    out: dict[str, dict] = {}
+    for r in rows:
+        if not r["correct"]:
+            continue
+        truth = _truth_values(r.get("truth") or {})
+        for name, val in (r.get("params") or {}).items():
+            if name not in truth:
+                continue
+            c = out.setdefault(name, {"intervals": 0, "covered": 0, "no_sigma": 0})
+            sg = (r.get("param_sigma") or {}).get(name)
+            if sg is None or not math.isfinite(sg):
+                c["no_sigma"] += 1
+                continue
+            c["intervals"] += 1
+            c["covered"] += int(abs(val - truth[name]) <= z * sg)
+    for c in out.values():
+        c["rate"] = round(c["covered"] / c["intervals"], 3) if c["intervals"] else None
+    return out
+
+
 def summarise(rows: list[dict]) -> dict:
-    labels = list(CLASSES)
-    verdicts = list(VOCABULARY)
+    extra = sorted({r["label"] for r in rows if "+" in r["label"] or r["label"] in INDEPENDENT})
+    labels = list(CLASSES) + extra
+    verdicts = list(VOCABULARY) + sorted({r["verdict"] for r in rows if "+" in r["verdict"]} | set(extra))
     conf = {a: {b: 0 for b in verdicts} for a in labels}
     for r in rows:
         conf[r["label"]][r["verdict"]] += 1
     # the shrink is scored on the cases whose effect is in the library: 'none' has nothing to
     # shrink, and for 'unexplained' the right answer is to add nothing (shrink 0 by design)
-    scored = [r for r in rows if r["label"] not in ("none", "unexplained")]
+    scored = [r for r in rows if expected_verdict(r["label"]) not in ("none", "unexplained")]
     eff = [r["shrink"] for r in scored if r["correct"]]
     eff_all = [r["shrink"] for r in scored]
     times = [r["t_diagnose_s"] for r in rows]
@@ -314,6 +438,7 @@ def summarise(rows: list[dict]) -> dict:
             "cpu_median": round(float(np.median(cpu)), 2),
             "cpu_max": round(float(np.max(cpu)), 2),
         } if times else None,
+        "coverage_95": coverage(rows),
         "confusion": conf,
         "ranges": RANGES,
         "rows": rows,
@@ -321,13 +446,20 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def format_report(summary: dict) -> str:
-    labels = list(summary["confusion"])
-    cols = [c for c in VOCABULARY if any(summary["confusion"][a][c] for a in labels) or c in labels]
-    short = {c: c.replace("_friction", "_fr").replace("actuator_", "").replace("modal_", "m_")[:9] for c in cols}
+    labels = [a for a in summary["confusion"] if any(summary["confusion"][a].values())] or list(summary["confusion"])
+    every = list(next(iter(summary["confusion"].values())))
+    cols = [c for c in every if any(summary["confusion"][a][c] for a in labels) or c in labels]
+
+    def abbrev(c: str) -> str:
+        one = lambda e: e.replace("_friction", "_fr").replace("actuator_", "").replace("modal_", "m_")  # noqa: E731
+        return "+".join(one(e)[:4] for e in c.split("+")) if "+" in c else one(c)[:9]
+
+    short = {c: abbrev(c) for c in cols}
+    w = max(19, *(len(a) + 1 for a in labels))
     lines = ["confusion matrix (rows: hidden effect, columns: verdict)"]
-    lines.append(" " * 19 + " ".join(f"{short[c]:>9}" for c in cols))
+    lines.append(" " * w + " ".join(f"{short[c]:>9}" for c in cols))
     for a in labels:
-        lines.append(f"{a:<19}" + " ".join(f"{summary['confusion'][a][c] or '.':>9}" for c in cols))
+        lines.append(f"{a:<{w}}" + " ".join(f"{summary['confusion'][a][c] or '.':>9}" for c in cols))
     lines.append(
         f"accuracy {summary['accuracy']:.1%} over {summary['cases']} cases; median shrink on validation bags "
         f"(cases with a library effect) {summary['median_shrink_effect_cases']:.1%}; "
@@ -335,4 +467,11 @@ def format_report(summary: dict) -> str:
         f"{summary['time_per_case_s']['cpu_median']:.1f} s CPU, max {summary['time_per_case_s']['max']:.1f} s wall / "
         f"{summary['time_per_case_s']['cpu_max']:.1f} s CPU"
     )
+    if summary.get("seeds"):
+        lines.append(f"seeds: {summary['seeds']}")
+    cov = summary.get("coverage_95") or {}
+    if cov:
+        lines.append("95 % intervals holding the truth (right verdicts): " + "; ".join(
+            f"{k} {c['covered']}/{c['intervals']}" + (f" (+{c['no_sigma']} without sigma)" if c["no_sigma"] else "")
+            for k, c in sorted(cov.items())))
     return "\n".join(lines)
