@@ -256,6 +256,8 @@ def test_benchmark_labels_held_out_seeds_and_interval_coverage():
     assert B.HELD_OUT_SEED == 880_000
     o, st, truth = B.draw_case("actuator_deadzone+motor_gain", 4)
     assert set(truth) == {"actuator_deadzone", "motor_gain"} and {"deadzone", "motor_gain"} <= set(st["effects"])
+    with pytest.raises(SystemExit):  # the held-out seeds are fixed: not both
+        main(["gap-benchmark", "--held-out", "--seed", "3"])
     rows = [
         {"correct": True, "truth": {"gain": 1.10}, "params": {"gain": 1.12}, "param_sigma": {"gain": 0.01}},  # 2.0 sigma: out
         {"correct": True, "truth": {"gain": 1.10}, "params": {"gain": 1.11}, "param_sigma": {"gain": 0.01}},  # in
