@@ -475,7 +475,7 @@ def _newton_polish(cand, nominal, preps, rig, pts: np.ndarray, J: np.ndarray, st
             break
     values = [float(p.from_u(x)) for p, x in zip(ps, best_u)]
     if last is None:
-        gv, pooled, per = _objective([cand.spec(nominal, values)], preps, rig, cand.robust)
+        _, pooled, per = _objective([cand.spec(nominal, values)], preps, rig, cand.robust)
         evals += 1
         last = (float(pooled[0]), per)
     gfit, per = last
@@ -742,10 +742,15 @@ def diagnose(
     else:
         effect = "unexplained"
         reason = f"the best candidate ({best['effect']}) closes only {0 if share is None else share:.0%} of the above-floor gap"
+    def row_of(name: str) -> dict:
+        """The pair row or the ranking row of ``name`` ({} for none / unexplained)."""
+        if best_pair is not None and name == best_pair["effect"]:
+            return best_pair
+        return next((r for r in ranking if r["effect"] == name), {})
+
     # model-form honesty: an explanation whose value depends on the bag is not an effect of the rig
     cons = consistency.get(effect)
-    e_gap = (best_pair["gap_after"] if best_pair is not None and effect == best_pair["effect"]
-             else next((r["gap_after"] for r in ranking if r["effect"] == effect), None))
+    e_gap = row_of(effect).get("gap_after")
     if (cons is not None and cons.get("max_z") is not None and cons["max_z"] > CONSISTENCY_MAX_Z
             and e_gap is not None and e_gap > FORM_GAP_MIN * floor_val):
         row = max(cons["by_bag"], key=lambda r: max([z for z in r["z"].values() if z is not None], default=0.0))
@@ -755,8 +760,7 @@ def diagnose(
                   f"fit bag, {row['z'][par]:.1f} sigma apart (more than {CONSISTENCY_MAX_Z:g}), and it leaves "
                   f"{e_gap:.2f} floors (more than {FORM_GAP_MIN:g}): the structure of the model is off, not one of "
                   f"its parameters")
-        form = (best_pair["form"] if best_pair is not None and effect == best_pair["effect"]
-                else next((r["form"] for r in ranking if r["effect"] == effect), None))
+        form = row_of(effect).get("form")
         if form and form.get("channel"):
             reason += (f"; with it, the worst channel is {form['channel']} of {form['bag']} "
                        f"({form['nominal']:.2f} -> {form['after']:.2f} floors)")
@@ -766,8 +770,7 @@ def diagnose(
     sig_total = None
     cons = consistency.get(effect)
     if cons is not None:
-        sig_curv, sig_total = _total_sigma(cons, best_pair["param_sigma"] if best_pair is not None and effect == best_pair["effect"]
-                                           else next((r["param_sigma"] for r in ranking if r["effect"] == effect), {}))
+        sig_curv, sig_total = _total_sigma(cons, row_of(effect).get("param_sigma", {}))
     is_pair = best_pair is not None and effect == best_pair["effect"]
     gap_after = gap_before if effect in ("none", "unexplained") else (best_pair["gap_after"] if is_pair else best["gap_after"])
     winner_spec = fits[effect].spec if effect in fits else (pair_specs[effect] if is_pair else None)
@@ -791,7 +794,7 @@ def diagnose(
         "param_sigma_curvature": sig_curv if sig_curv is not None else sig,
         "sigma_from": ("curvature and the spread over the bags" if sig_total is not None else "curvature only"),
         "reason": reason,
-        "form": (best_pair["form"] if is_pair else next((r["form"] for r in ranking if r["effect"] == effect), None)),
+        "form": row_of(effect).get("form"),
         "measured_on": [p.rec.source + ("" if p.role == "validate" else " (withheld segments)") for p in val_preps],
     }
     if combo is not None:
