@@ -31,6 +31,17 @@
     loop_recover_rate: 0.9        # at rest and the loop back above 90 % over loop_window: point again (COARSE)
     loop_recoveries: 3            # at most 3 such recoveries a run; then a brake ends in FAULT
     loop_recover_timeout: 5.0     # s at rest without a recovered loop: FAULT (0 V, latched until reset_fault)
+    # the identification experiment (excite service; hubbeam_ros/control/experiment.py)
+    excite_unload_time: 3.0       # s: the holding command ramped to 0 V first (a preloaded bearing creeps)
+    excite_probe_voltage: 0.03    # V: the probe's sine about 0 V (a tenth of break-away or less)
+    excite_probe_period: 10.0     # s: ten times the first beam mode's period (the beams follow the hub)
+    excite_probe_cycles: 3        # cycles of the probe
+    excite_guard: 1.0e-3          # m: the probe ends if the spot moves this far (the hub slipped)
+    excite_clusters: [-0.0072, 0.0, 0.0072]   # m: clusters of rests at the PSD's ends and centre
+    excite_cluster_half: 4.5e-4   # m: first rests at centre +/- 0.45 mm (one encoder count is 0.74 mm of spot)
+    excite_bisections: 5          # rests per cluster closing in on its count boundary (to ~30 um)
+    excite_settle_time: 0.6       # s held within 50 um: a rest point (hub stuck, beams quiet)
+    excite_move_time: 10.0        # s: longest time for one move
     # node wiring (hubbeam_ros/nodes/supervisor.py)
     status_decimation: 10         # pointing/status every 10 samples (100 Hz) and at each phase change
     diagnostics_period: 1.0       # s between /diagnostics messages

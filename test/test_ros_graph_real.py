@@ -71,11 +71,13 @@ def test_supervisor_services_answer_across_processes(ros_processes):
         far = probe.call(Point, f"{ns}/point", Point.Request(target_x=1.0))  # 1 m: off the PSD
         reset = probe.call(Trigger, f"{ns}/reset_fault", Trigger.Request())
         stop = probe.call(Trigger, f"{ns}/stop", Trigger.Request())
-    print(f"\npoint(1e-3): {good}\npoint(1.0): {far}\nreset_fault: {reset}\nstop: {stop}")
+        idle_excite = probe.call(Trigger, f"{ns}/excite", Trigger.Request())  # IDLE after stop: refused
+    print(f"\npoint(1e-3): {good}\npoint(1.0): {far}\nreset_fault: {reset}\nstop: {stop}\nexcite: {idle_excite}")
     assert good.accepted is True and good.message
     assert far.accepted is False and far.message  # the reason is said
     assert reset.success is False and "not in fault" in reset.message
     assert stop.success is True and stop.message
+    assert idle_excite.success is False and "point() first" in idle_excite.message
 
 
 def test_an_accepted_parameter_change_takes_effect(ros_processes):

@@ -7,7 +7,9 @@ command is held over the transition sample and the fine stage is started from
 it: no jump beyond one DAC step); the spot lost -> COARSE; FINE <-> HOLD on
 the fine bound; faults (non-finite commands and readings, strain and travel
 limits, sensor timeouts) with 0 V out, and reset; the command saturated and
-on the DAC's levels.
+on the DAC's levels; the identification experiment (excite): when it is
+accepted, its probe on the holding command, its moves and bisections, its
+end back at the original target, and its aborts.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ def _to_fine(rig, params=None):
 def test_parameter_file_and_phase_names():
     vals = node_defaults("supervisor", PARAMS, subset=True)
     assert set(vals) == {p.name for p in PARAMS}
-    assert [p.value for p in Phase] == ["idle", "coarse", "fine", "hold", "brake", "fault"]
+    assert [p.value for p in Phase] == ["idle", "coarse", "fine", "hold", "brake", "fault", "excite"]
     assert str(Phase.HOLD) == "hold" and Phase.FINE == "fine"
 
 
@@ -486,3 +488,107 @@ def test_a_driving_stage_that_falls_silent_is_replaced_not_held(rig):
     f2(5, valid=False)
     f2(n, valid=False, coarse=None)
     assert sup2.phase is Phase.BRAKE and "no coarse command" in sup2.transitions[-1][3]
+
+
+# -- the identification experiment (excite) --------------------------------------------------------------
+
+
+def _to_hold(rig, params=None):
+    sup, f = _to_fine(rig, params)
+    f(int(round(sup.params["hold_settle_time"] / rig.dt)) + 1, x=0.0)
+    assert sup.phase is Phase.HOLD
+    return sup, f
+
+
+def test_excite_is_refused_without_pointing_and_armed_until_hold(rig):
+    sup = Supervisor(rig, {"autostart": False})
+    f = Feed(sup, rig)
+    f(1)
+    ok, why = sup.excite()
+    assert not ok and "point() first" in why
+    sup, f = _to_fine(rig)
+    ok, why = sup.excite()
+    assert ok and "once the spot is held" in why and sup.status()["excite"] == "armed"
+    f(int(round(sup.params["hold_settle_time"] / rig.dt)) + 2, x=0.0)
+    assert sup.phase is Phase.EXCITE and sup.active is None  # the probe: the fine stage stopped
+    assert f.requests[-1].action == "stop" and f.requests[-1].stage == "fine"
+
+
+def test_excite_refuses_a_cluster_off_the_handoff_circle(rig):
+    sup, f = _to_hold(rig, {"excite_clusters": [0.0, 0.0079]})
+    ok, why = sup.excite()
+    assert not ok and "outside the hand-off circle" in why
+
+
+def test_the_probe_unloads_the_holding_command_sends_a_slow_sine_then_the_moves_bisect_a_count_boundary(rig):
+    sup, f = _to_hold(rig, {"excite_clusters": [0.0], "excite_bisections": 2})
+    hold_v = 0.0147  # what the fine stage holds with (3 DAC steps)
+    f(1, x=0.0, fine=hold_v)
+    assert sup.excite()[0]
+    f(1, x=0.0, fine=hold_v)  # EXCITE entered: the held command over the transition sample
+    p = sup.params
+    # the holding command ramped to 0 V (the fine stage's proposals are ignored) ...
+    n_un = int(round(p["excite_unload_time"] / rig.dt))
+    us = np.array([f(1, x=0.0, fine=0.9) for _ in range(n_un - 1)])
+    expect = hold_v * (1.0 - np.arange(1, n_un) * rig.dt / p["excite_unload_time"])
+    assert np.max(np.abs(us - expect)) <= rig.dac_lsb and abs(us[-1]) <= rig.dac_lsb
+    f(1, x=0.0)
+    assert "excite: probe" in sup.transitions[-1][3]
+    # ... then the slow sine about 0 V
+    amp, period = p["excite_probe_voltage"], p["excite_probe_period"]
+    n = int(round(p["excite_probe_cycles"] * period / rig.dt))
+    us = np.array([f(1, x=0.0, fine=0.9) for _ in range(n - 1)])
+    t = (np.arange(1, n) * rig.dt)
+    expect = np.array([float(sup._dac(amp * math.sin(2 * math.pi * tt / period))) for tt in t])
+    assert np.max(np.abs(us - expect)) <= rig.dac_lsb + 1e-12
+    assert np.max(np.abs(us)) == pytest.approx(amp, abs=rig.dac_lsb)
+    f(1, x=0.0)
+    # the first move: the fine stage restarted towards the cluster's lower end
+    half = p["excite_cluster_half"]
+    assert sup.phase is Phase.EXCITE and sup.active == "fine" and sup.target_x == pytest.approx(-half)
+    assert f.requests[-1].action == "start" and f.requests[-1].target_x == pytest.approx(-half)
+    q = rig.encoder_resolution
+    settle = int(round(p["excite_settle_time"] / rig.dt)) + 1
+
+    def rest(x, hub):
+        f(settle, x=x, hub=hub)
+
+    rest(-half, -q)  # held at -0.45 mm on count -1
+    assert sup.target_x == pytest.approx(+half)
+    rest(+half, 0.0)  # and at +0.45 mm on count 0: the boundary lies between
+    assert sup.target_x == pytest.approx(0.0)  # the first bisection: the middle
+    rest(0.0, -q)  # count -1 at 0.0: the boundary is above
+    assert sup.target_x == pytest.approx(0.5 * half)
+    rest(0.5 * half, 0.0)
+    # the experiment ends back at the original target, with the fine stage driving (no restart)
+    assert sup.target_x == pytest.approx(0.0)
+    n_req = len(f.requests)
+    rest(0.0, 0.0)
+    assert sup.phase is Phase.FINE and "excite: done" in sup.transitions[-1][3]
+    assert len(f.requests) == n_req and sup.experiments_done == 1
+
+
+def test_a_probe_that_moves_the_spot_past_the_guard_ends_and_hands_back_to_the_fine_stage(rig):
+    sup, f = _to_hold(rig)
+    assert sup.excite()[0]
+    f(2, x=0.0)
+    assert sup.phase is Phase.EXCITE
+    f(1, x=2 * sup.params["excite_guard"])  # the hub slipped
+    assert sup.phase is Phase.FINE and sup.target_x == 0.0
+    assert "the hub slipped" in sup.experiments_aborted[-1]
+    assert f.requests[-1].action == "start" and f.requests[-1].stage == "fine"
+
+
+def test_point_during_the_experiment_ends_it_and_the_spot_lost_goes_back_to_coarse(rig):
+    sup, f = _to_hold(rig, {"excite_probe_cycles": 0})
+    assert sup.excite()[0]
+    f(2, x=0.0)
+    assert sup.phase is Phase.EXCITE and sup.target_x != 0.0
+    assert sup.point(1e-3)[0]
+    f(1, x=0.0)
+    assert sup.phase is Phase.FINE and sup.target_x == 1e-3 and "point() from the operator" in sup.experiments_aborted[-1]
+    sup, f = _to_hold(rig, {"excite_probe_cycles": 0})
+    assert sup.excite()[0]
+    f(2, x=0.0)
+    f(sup.params["lost_samples"], valid=False)
+    assert sup.phase is Phase.COARSE and sup.target_x == 0.0

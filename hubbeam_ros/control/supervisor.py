@@ -31,6 +31,12 @@ Phases (:class:`Phase`)::
           loop_recover_rate of its samples (at most loop_recoveries times a
           run), else FAULT (0 V, latched) after loop_recover_timeout at rest
     FAULT --reset_fault()--> IDLE;  any but FAULT --stop()--> IDLE
+    HOLD --excite() (armed from COARSE/FINE: once HOLD is reached)--> EXCITE: the identification
+          experiment (:mod:`hubbeam_ros.control.experiment`): the fine stage stopped, the holding
+          command unloaded to 0 V and a slow probe sine, then moves of the fine stage across the PSD, each
+          segment a transition EXCITE -> EXCITE; done --> FINE at the target it began at
+    EXCITE --the spot more than excite_guard off during unload/probe--> FINE (restarted, original target)
+    EXCITE --spot lost for lost_samples, or the fine stage falls back--> COARSE (original target)
 
 Hand-off COARSE -> FINE has hysteresis: it needs ``handoff_samples``
 consecutive samples with the PSD in range, ``|x| <= capture_radius -
@@ -74,6 +80,7 @@ from typing import Any, Callable, Mapping
 from ..parameters import ParamSpec, check_params, node_defaults
 from ..rig.params import Rig, load_rig
 from ..rig.sensors import Dac
+from .experiment import ExcitationError, Experiment, Segment
 
 __all__ = ["Phase", "Supervisor", "StageRequest", "PARAMS", "NODE_NAME"]
 
@@ -90,6 +97,7 @@ class Phase(str, Enum):
     HOLD = "hold"
     BRAKE = "brake"
     FAULT = "fault"
+    EXCITE = "excite"
 
     def __str__(self) -> str:  # "coarse", not "Phase.COARSE"
         return self.value
@@ -122,6 +130,23 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("loop_recoveries", "int", "most such recoveries in a run; the next brake ends in FAULT (0: every brake does)", 0, 1000),
     ParamSpec("loop_recover_timeout", "float", "BRAKE -> FAULT (0 V, latched) when the loop has not recovered this long "
               "after the hub came to rest", 0.0, 600.0, unit="s"),
+    ParamSpec("excite_unload_time", "float", "excite(): the holding command ramped to 0 V over this before the probe",
+              0.1, 60.0, unit="s"),
+    ParamSpec("excite_probe_voltage", "float", "excite(): amplitude of the probe's sine about 0 V (far below "
+              "break-away)", 0.0, 1.0, unit="V"),
+    ParamSpec("excite_probe_period", "float", "excite(): period of the probe's sine (beams follow: >> 1 s)", 1.0, 120.0,
+              unit="s"),
+    ParamSpec("excite_probe_cycles", "int", "excite(): cycles of the probe (0: no probe)", 0, 100),
+    ParamSpec("excite_guard", "float", "excite(): end the probe when the spot moves this far from where it began "
+              "(the hub slipped)", 1e-5, 5e-3, unit="m"),
+    ParamSpec("excite_clusters", "float_array", "excite(): centres of the clusters of rests across the PSD",
+              -0.01, 0.01, unit="m"),
+    ParamSpec("excite_cluster_half", "float", "excite(): a cluster's first two rests at its centre +/- this (a little "
+              "more than half an encoder count of spot)", 1e-5, 2e-3, unit="m"),
+    ParamSpec("excite_bisections", "int", "excite(): rests per cluster closing in on its count boundary", 0, 30),
+    ParamSpec("excite_settle_time", "float", "excite(): a move ends once the spot is held there this long", 0.0, 60.0,
+              unit="s"),
+    ParamSpec("excite_move_time", "float", "excite(): longest time for one move", 1.0, 600.0, unit="s"),
 )
 
 
@@ -158,6 +183,10 @@ def _finite(x: Any) -> bool:
         return math.isfinite(float(x))
     except (TypeError, ValueError):
         return False
+
+
+#: the phases in which the rig is being pointed (the brakes and the silence rules apply)
+_POINTING = (Phase.COARSE, Phase.FINE, Phase.HOLD, Phase.EXCITE)
 
 
 class Supervisor:
@@ -236,6 +265,18 @@ class Supervisor:
         self.psd_invalid = 0
         self._hub = float("nan")
         self._pending_cmd: tuple[str, Any] | None = None
+        # the identification experiment (excite): armed until HOLD; its segments, the one running, where it began
+        self._exc_armed = False
+        self._exc_plan: Experiment | None = None
+        self._exc_i = -1
+        self._exc_seg: Segment | None = None
+        self._exc_home = 0.0
+        self._exc_u0 = 0.0
+        self._exc_x0 = float("nan")
+        self._stage_driving: str | None = None
+        #: experiments run to their end / ended early (with why)
+        self.experiments_done = 0
+        self.experiments_aborted: list[str] = []
 
     # -- read-only state ---------------------------------------------------------
     @property
@@ -249,6 +290,8 @@ class Supervisor:
             return "coarse"
         if self._phase in (Phase.FINE, Phase.HOLD):
             return "fine"
+        if self._phase is Phase.EXCITE:
+            return "fine" if self._exc_seg is not None and self._exc_seg.kind == "move" else None  # else the supervisor
         return None
 
     @property
@@ -301,6 +344,8 @@ class Supervisor:
             "last_command": self._u_last,
             "fault_reason": self._fault_reason,
             "n_transitions": len(self.transitions),
+            "excite": ("armed" if self._exc_armed else
+                       f"{self._exc_i + 1}/{len(self._exc_plan)}" if self._exc_plan is not None else ""),
         }
 
     # -- commands -------------------------------------------------------------------
@@ -322,6 +367,30 @@ class Supervisor:
             return False, f"target_x {target_x!r} must be finite and within +/-{lim:g} m"
         self._pending_cmd = ("point", float(target_x))
         return True, f"pointing at x = {float(target_x):.6g} m"
+
+    def excite(self) -> tuple[bool, str]:
+        """Run the identification experiment (:mod:`hubbeam_ros.control.experiment`) once the spot is held.
+
+        From HOLD it starts at the next :meth:`step`; from COARSE or FINE it is armed and starts when HOLD
+        is reached (a point() or stop() disarms it). Rejected in IDLE, BRAKE, FAULT and EXCITE, and when the
+        parameters would take the spot off the PSD or the command beyond the amplifier's limit.
+        """
+        if self._phase in (Phase.IDLE, Phase.BRAKE, Phase.FAULT, Phase.EXCITE):
+            return False, (f"excite() needs the pointing running (phase {self._phase.value}): "
+                           + ("reset_fault() and point() first" if self._phase is Phase.FAULT else
+                              "wait for it to end" if self._phase is Phase.EXCITE else "point() first"))
+        try:
+            plan = self._plan(self._target)
+        except ExcitationError as exc:
+            return False, str(exc)
+        self._exc_armed = True
+        when = "now" if self._phase is Phase.HOLD else "once the spot is held (HOLD)"
+        return True, (f"identification experiment armed, starts {when}: {plan.describe()} "
+                      f"({len(plan)} segments, at most {plan.longest:.0f} s)")
+
+    def _plan(self, home: float) -> Experiment:
+        lim = self.rig.capture_radius - self.params["handoff_margin"]
+        return Experiment(self.params, self.rig, home, target_limit=lim)
 
     def stop(self) -> tuple[bool, str]:
         """Stop pointing: IDLE, 0 V (at the next :meth:`step`). In FAULT the fault stays latched."""
@@ -424,9 +493,12 @@ class Supervisor:
                 and (hub_known or self._pending_cmd[0] != "point")):
             cmd, arg = self._pending_cmd
             self._pending_cmd = None
+            self._exc_armed = False  # an operator's point() or stop() disarms a pending experiment
+            if self._phase is Phase.EXCITE:
+                self._exc_end(t, f"{cmd}() from the operator", restore=False)
             if cmd == "point":
                 self._target = arg
-                if self._phase in (Phase.FINE, Phase.HOLD) and self._psd_valid:
+                if self._phase in (Phase.FINE, Phase.HOLD, Phase.EXCITE) and self._psd_valid:
                     self._go(t, Phase.FINE, f"point({arg:.6g})", restart=True)
                 else:
                     self._go(t, Phase.COARSE, f"point({arg:.6g})")
@@ -453,16 +525,16 @@ class Supervisor:
                 self._fault_reason = why
                 self._go(t, Phase.FAULT, why)
         # --- the loop cannot keep its rate, or the gauges are silent: bring the rig to rest
-        if self._phase in (Phase.COARSE, Phase.FINE, Phase.HOLD) and degraded:
+        if self._phase in _POINTING and degraded:
             self._brake_cause = "loop"
             self._go(t, Phase.BRAKE, f"the loop keeps {self.loop_rate:.0f} Hz of {1.0 / self.rig.dt:.0f} Hz over "
                                      f"{p['loop_window']:g} s: braking the hub to rest")
-        elif self._phase in (Phase.COARSE, Phase.FINE, Phase.HOLD) and "strain" in silent:
+        elif self._phase in _POINTING and "strain" in silent:
             self._brake_cause = "strain"
             self.strain_brakes += 1
             self._go(t, Phase.BRAKE, f"no strain sample for {silent['strain']:.3f} s: braking the hub to rest "
                                      f"on the encoder")
-        elif self._phase in (Phase.COARSE, Phase.FINE, Phase.HOLD) and strain_a is not None and \
+        elif self._phase in _POINTING and strain_a is not None and \
                 max(abs(float(strain_a)), abs(float(strain_b))) > p["fault_strain"]:
             st = max(abs(float(strain_a)), abs(float(strain_b)))
             self._brake_cause = "strain_limit"
@@ -474,16 +546,22 @@ class Supervisor:
             self.stage_silent_events += 1
             self._go(t, Phase.BRAKE, f"no coarse command for {t - self._stage_fresh['coarse']:.3f} s: "
                                      f"braking the hub to rest")
-        elif self._phase in (Phase.FINE, Phase.HOLD) and self._stage_silent(t, "fine"):
+        elif (self._phase in (Phase.FINE, Phase.HOLD) or self.active == "fine") and self._stage_silent(t, "fine"):
             self.stage_silent_events += 1
             self._go(t, Phase.COARSE, f"no fine command for {t - self._stage_fresh['fine']:.3f} s: "
                                       f"the coarse stage takes over")
         # --- phase logic
         ph = self._phase
+        if ph is not Phase.EXCITE and self._exc_plan is not None:
+            self._exc_end(t, f"left for {ph.value}", restore=False)  # a brake, a fault, a stage gone silent
         if ph is Phase.COARSE:
             self._coarse_logic(t, strain_a, strain_b, coarse_done)
         elif ph in (Phase.FINE, Phase.HOLD):
             self._fine_logic(t, fine_fallback)
+        elif ph is Phase.EXCITE:
+            self._excite_logic(t, fine_fallback)
+        if self._exc_armed and self._phase is Phase.HOLD:
+            self._exc_start(t)
         # --- the command
         entered = bool(self.transitions) and self.transitions[-1][0] == t
         if self._phase in (Phase.IDLE, Phase.FAULT):
@@ -494,6 +572,8 @@ class Supervisor:
             u = self._u_last  # the new stage drives from the next sample
         elif self._phase is Phase.COARSE:
             u = float(coarse_cmd)
+        elif self._phase is Phase.EXCITE and self._exc_seg is not None and self._exc_seg.kind != "move":
+            u = self._exc_seg.command(t - self._since, self._exc_u0)
         else:
             u = float(fine_cmd)
         u = float(self._dac(u)) if math.isfinite(u) else 0.0
@@ -675,6 +755,83 @@ class Supervisor:
                 if self._out_n >= p["hold_exit_samples"]:
                     self._go(t, Phase.FINE, f"outside {r.fine_bound * 1e6:.0f} um for {self._out_n} samples")
 
+    # -- the identification experiment ----------------------------------------------------
+    def _exc_start(self, t: float) -> None:
+        self._exc_armed = False
+        try:
+            plan = self._plan(self._target)
+        except ExcitationError as exc:  # the parameters changed since excite() was accepted
+            self.experiments_aborted.append(str(exc))
+            self._detail = f"excite not started: {exc}"
+            return
+        self._exc_plan, self._exc_home, self._exc_x0 = plan, self._target, float("nan")
+        self._exc_i = -1
+        self._exc_next(t)
+
+    def _exc_next(self, t: float) -> None:
+        """Start the next segment (a transition EXCITE -> EXCITE), or end the experiment after the last."""
+        self._exc_i += 1
+        if self._exc_i >= len(self._exc_plan):
+            self.experiments_done += 1
+            self._exc_end(t, f"excite: done ({len(self._exc_plan)} segments)", restore=True)
+            return
+        seg = self._exc_seg = self._exc_plan.segment(self._exc_i)
+        label = f"excite: {seg.describe()} ({self._exc_i + 1}/{len(self._exc_plan)})"
+        if seg.kind in ("unload", "probe"):
+            self._exc_u0 = self._u_last  # what the unload starts from
+            if seg.kind == "unload" or not _finite(self._exc_x0):
+                self._exc_x0 = self._psd_x  # the guard's reference: where the spot was held
+        else:
+            self._target = seg.target_x
+        self._go(t, Phase.EXCITE, label, restart=True)  # a move restarts the fine stage; a probe stops it
+
+    def _exc_end(self, t: float, why: str, *, restore: bool) -> None:
+        """End the experiment: back to the target it began at; ``restore``: hand over to the fine stage."""
+        done = why.startswith("excite: done")
+        if not done:
+            self.experiments_aborted.append(why)
+        self._exc_plan, self._exc_i, self._exc_seg = None, -1, None
+        self._target = self._exc_home
+        if not restore:
+            return
+        # after the last move the fine stage already drives to the home target: no restart
+        self._go(t, Phase.FINE, why, restart=not done or self._stage_driving != "fine")
+
+    def _excite_logic(self, t: float, fine_fallback: bool) -> None:
+        p = self.params
+        seg = self._exc_seg
+        if seg is None:
+            return
+        if self._psd_valid and _finite(self._psd_x):
+            self._lost_n = 0
+        else:
+            self._lost_n += 1
+        if self._lost_n >= p["lost_samples"] or (seg.kind == "move" and fine_fallback):
+            why = f"spot lost for {self._lost_n} samples" if self._lost_n >= p["lost_samples"] else "fine stage fell back"
+            self._exc_end(t, f"excite aborted: {why}", restore=False)
+            self._go(t, Phase.COARSE, f"excite aborted: {why}")
+            return
+        elapsed = t - self._since
+        if seg.kind != "move":
+            if self._psd_valid and _finite(self._exc_x0) and abs(self._psd_x - self._exc_x0) > p["excite_guard"]:
+                self._exc_end(t, f"excite aborted: the spot moved {abs(self._psd_x - self._exc_x0) * 1e3:.2f} mm "
+                                 f"during the {seg.kind} (the hub slipped)", restore=True)
+                return
+            if elapsed >= seg.duration - 1e-9:
+                self._exc_next(t)
+            return
+        inside = self._psd_valid and abs(self._psd_x - self._target) <= self.rig.fine_bound
+        if inside:
+            if self._in_since is None:
+                self._in_since = t
+        else:
+            self._in_since = None
+        held = self._in_since is not None and t - self._in_since >= p["excite_settle_time"] - 1e-9
+        if held:
+            self._exc_plan.observe(seg, self._psd_x, self._hub)  # a rest: the bisections follow it
+        if held or elapsed >= seg.duration - 1e-9:
+            self._exc_next(t)
+
     def _go(self, t: float, new: Phase, reason: str, *, restart: bool = False) -> None:
         old = self._phase
         if new is old and new is not Phase.COARSE and not restart:
@@ -688,8 +845,9 @@ class Supervisor:
         self._lost_n = 0
         self._out_n = 0
         self._in_since = None
-        old_stage = {Phase.COARSE: "coarse", Phase.FINE: "fine", Phase.HOLD: "fine"}.get(old)
-        new_stage = {Phase.COARSE: "coarse", Phase.FINE: "fine", Phase.HOLD: "fine"}.get(new)
+        old_stage = self._stage_driving
+        new_stage = self.active
+        self._stage_driving = new_stage
         if old_stage == new_stage and new is not Phase.COARSE and not restart:
             return  # FINE <-> HOLD: the fine stage keeps driving
         hub = self._hub

@@ -15,8 +15,10 @@ same request is sent again, counted as ``requests_resent`` on
 ``/diagnostics``, for as long as the supervisor wants that stage.
 
 Services for the optics bench: ``point`` (hubbeam_msgs/srv/Point: aim the
-spot at ``target_x`` on the PSD), ``stop`` and ``reset_fault``
-(std_srvs/srv/Trigger).
+spot at ``target_x`` on the PSD), ``stop``, ``reset_fault`` and ``excite``
+(std_srvs/srv/Trigger; ``excite`` runs the identification experiment of
+:mod:`hubbeam_ros.control.experiment` once the spot is held, its segments
+shown on ``pointing/status``: phase ``excite``, a status at every segment).
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ class SupervisorNode(NodeComponent):
         ServicePort("point", M.POINT_SRV),
         ServicePort("stop", M.TRIGGER_SRV),
         ServicePort("reset_fault", M.TRIGGER_SRV),
+        ServicePort("excite", M.TRIGGER_SRV),
     )
     parameters = SUPERVISOR_PARAMS + NODE_PARAMS
 
@@ -109,7 +112,7 @@ class SupervisorNode(NodeComponent):
         cc, cmode = got["coarse/cmd"]
         fc, fmode = got["fine/cmd"]
         self.fine_mode = fmode
-        phase0 = self.sup.phase
+        n_tr0 = len(self.sup.transitions)
         # a reading or a stage command lost in transport is not fresh (None): the supervisor holds a
         # stage's last command, and its silence rules (sensor_timeout) decide what sustained loss means
         fresh = lambda topic, v: None if topic in missing else v  # noqa: E731
@@ -129,7 +132,8 @@ class SupervisorNode(NodeComponent):
                 self.unacked.pop(rq.stage, None)
         out.append(("motor/cmd", M.motor_command(stamp, u)))
         self.samples += 1
-        if self.sup.phase is not phase0 or self.samples % self.params["status_decimation"] == 0:
+        # a status at every transition (an experiment's segments are EXCITE -> EXCITE) and every decimation
+        if len(self.sup.transitions) != n_tr0 or self.samples % self.params["status_decimation"] == 0:
             out.append(("pointing/status", self._status(stamp, u)))
         if self.last_diag_ns is None or stamp - self.last_diag_ns >= self.params["diagnostics_period"] * 1e9 - 1:
             self.last_diag_ns = stamp
@@ -167,6 +171,8 @@ class SupervisorNode(NodeComponent):
                 "psd_invalid_readings": self.sup.psd_invalid, "loop_recoveries": self.sup.recoveries,
                 "strain_brakes": self.sup.strain_brakes, "strain_limit_brakes": self.sup.strain_limit_brakes,
                 "stage_silent_events": self.sup.stage_silent_events,
+                "experiments_done": self.sup.experiments_done,
+                "experiments_aborted": len(self.sup.experiments_aborted),
                 **{f"nonfinite_{k}": n for k, n in self.sup.nonfinite.items()},
                 "requests_resent": self.requests_resent,
                 **{f"held_{k.replace('/', '_')}": n for k, n in self.sync.filled.items()}}
@@ -187,6 +193,8 @@ class SupervisorNode(NodeComponent):
             ok, text = self.sup.stop()
         elif name == "reset_fault":
             ok, text = self.sup.reset_fault()
+        elif name == "excite":
+            ok, text = self.sup.excite()
         else:
             return super().on_service(name, request, now)
         return M.trigger_response(ok, text)
