@@ -111,6 +111,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
     from .rig import load_rig
     from .runtime.sim import print_progress, run_sim
+    from .nodes.messages import trigger_request
 
     from .launch_support import loop_timing_overrides, merge_overrides
 
@@ -121,6 +122,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         out=out, storage=args.storage, compression=args.compression, overwrite=args.overwrite, node_overrides=overrides,
         progress=None if args.quiet else print_progress, profile=args.profile,
         transport=args.transport, faults=args.fault,
+        calls=[(float(t), "supervisor", "excite", trigger_request()) for t in args.excite],
     )
     s = res.summary
     if args.json:
@@ -146,10 +148,33 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             tt = s["transport"]["totals"]
             print(f"transport        {tt['deliveries']} deliveries: {tt['delivered']} delivered, {tt['dropped']} dropped, "
                   f"{tt['stale']} stale, {tt['in_flight']} in flight at the end (per topic in the JSON)")
+        for c in s.get("calls", []):
+            print(f"call             {c['t']:.3f} s {c['node']}/{c['service']}: {c['answer']}")
         if args.json:
             print(f"summary          {args.json}")
         if args.plot:
             print(f"plot             {args.plot}")
+    return 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .gap.identify import format_identification, identify_bags
+    from .rig import load_rig
+
+    rig = load_rig()
+    doc = identify_bags(args.bags, rig)
+    print(format_identification(doc))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(doc, indent=2))
+        print(f"json: {args.json}")
+    if args.plot:
+        from .plots import plot_identification
+
+        plot_identification(doc, args.plot, psd_distance=rig.D, encoder_resolution=rig.encoder_resolution)
+        print(f"plot: {args.plot}")
     return 0
 
 
@@ -339,7 +364,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the loop's latency designed in, s (with --transport: the amplifier writes sample t_k's command "
                         "at t_k + S and the coarse stage is designed for S; default 0: commands written as they arrive, "
                         "the coarse stage's configured loop_latency)")
+    s.add_argument("--excite", action="append", type=float, default=[], metavar="T",
+                   help="call the supervisor's excite at rig time T s (repeatable): the identification experiment, "
+                        "which starts once the spot is held (hubbeam_ros/control/experiment.py); read its bag with "
+                        "hubbeam identify")
     s.set_defaults(func=_cmd_sim)
+
+    idf = sub.add_parser("identify", help="the PSD scale (tilt) and the presliding stiffness a bag pins down, "
+                                          "with intervals (the identification experiment's bag: hubbeam sim --excite)")
+    idf.add_argument("bags", nargs="+", metavar="BAG", help="bags of the same rig (the scale is pooled over them)")
+    idf.add_argument("--json", default=None, metavar="FILE", help="write the estimates and what they rest on")
+    idf.add_argument("--plot", default=None, metavar="PNG", help="plot the edge residuals and the probe's loop")
+    idf.set_defaults(func=_cmd_identify)
 
     r = sub.add_parser("replay", help="feed a bag's recorded inputs through a node with other parameters (offline tuning)")
     r.add_argument("bag", help="rosbag2 directory (MCAP or sqlite3)")

@@ -218,7 +218,7 @@ def recording_from_bag(path: str | Path, namespace: str = "/hubbeam", min_durati
         psd_x=px,
         psd_valid=pv,
         source=str(path),
-        meta={"storage": bag.storage, "namespace": bag.namespace, "warnings": notes},
+        meta={"storage": bag.storage, "namespace": bag.namespace, "warnings": notes, "t0_ns": int(t0)},
     )
     try:
         return rec.check(min_duration)

@@ -25,8 +25,9 @@ from .model import HubBeamModel
 from .params import Rig, load_rig
 from .plant import HubBeamPlant
 
-__all__ = ["make_standin", "make_no_stiction_standin", "make_imperfect_standin", "draw_friction", "draw_imperfections",
-           "standin_from_settings", "IMPERFECTIONS", "IMPERFECTION_SETS", "STRUCTURAL"]
+__all__ = ["make_standin", "make_no_stiction_standin", "make_imperfect_standin", "make_tilted_standin", "draw_friction",
+           "draw_imperfections", "draw_tilt", "standin_from_settings", "IMPERFECTIONS", "IMPERFECTION_SETS", "STRUCTURAL",
+           "TILT_RANGE_DEG"]
 
 #: The imperfect rigs of issue 8 the fine stage must hold on, with the ranges a lab's rig may show:
 #: an amplifier dead band (V), an input delay (s), the motor's gain off by a factor, beam B's
@@ -103,6 +104,23 @@ def make_imperfect_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPl
     settings = {"friction": draw_friction(r, seed), "effects": {k: v for k, v in imp.items() if k not in STRUCTURAL}}
     settings.update({k: v for k, v in imp.items() if k in STRUCTURAL})
     return standin_from_settings(r, settings)
+
+
+#: The PSD tilts a lab's mounting may leave (issue 10's identification experiment), degrees, uniform.
+TILT_RANGE_DEG = (8.0, 20.0)
+
+
+def draw_tilt(seed: int) -> float:
+    """A hidden PSD tilt for ``seed``, rad, uniform in :data:`TILT_RANGE_DEG`."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7117]))
+    return float(np.radians(rng.uniform(*TILT_RANGE_DEG)))
+
+
+def make_tilted_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:
+    """A plug-in plant whose PSD is inclined by :func:`draw_tilt` (readings scaled by 1/cos), otherwise
+    :func:`make_standin`'s: what ``hubbeam identify`` must find from the identification experiment's bag."""
+    r = rig if isinstance(rig, Rig) else load_rig(rig)
+    return standin_from_settings(r, {"friction": draw_friction(r, seed), "effects": {"psd_tilt": draw_tilt(seed)}})
 
 
 def make_no_stiction_standin(rig: Mapping[str, Any] | Rig, seed: int) -> HubBeamPlant:

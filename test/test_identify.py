@@ -1,0 +1,140 @@
+"""The identification experiment on the stand-in, through the whole graph, and what `hubbeam identify` finds.
+
+The experiment (the supervisor's ``excite``, hubbeam_ros/control/experiment.py) runs on the embedded
+runtime's graph (`hubbeam sim --excite`), on a stand-in whose PSD is tilted by a hidden angle
+(`make_tilted_standin`: drawn per seed, 8 to 20 deg) and on the plain stand-in (no tilt). The
+estimates come from the bag alone (hubbeam_ros/gap/identify.py reads the sensor, command and status
+topics, never /plant/truth); they are checked against things the estimator never sees:
+
+* the PSD tilt: the angle the stand-in drew (``draw_tilt``);
+* the presliding stiffness: the hub's true angle in the bag's /plant/truth against the motor torque
+  over the same probe windows (the compliance the hub really had under the probe), and, loosely, the
+  stand-in's LuGre stiffness ``sigma0``, which a probe under the DAC's steps reads low (the bristles
+  creep under the hub's ringing: see the README);
+* an everyday pointing run: it rests on one count, and must say it cannot pin the tilt.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hubbeam_ros.gap.identify import identify_bags, probe_windows
+from hubbeam_ros.gap.recording import recording_from_bag
+from hubbeam_ros.rig import load_rig
+from hubbeam_ros.rig.standin import TILT_RANGE_DEG, draw_friction, draw_tilt
+from hubbeam_ros.runtime.bag import read_bag
+from hubbeam_ros.runtime.sim import run_sim
+from hubbeam_ros.nodes.messages import trigger_request
+
+EXCITE_AT = 12.0  # s: the spot is held by then (HOLD at about 10 s from these starts)
+DURATION = 200.0  # s: the experiment takes about 160 s
+
+
+def _experiment(tmp_path_factory, seed, angle, plant):
+    out = tmp_path_factory.mktemp(f"excite{seed}") / "bag"
+    res = run_sim(seed=seed, duration=DURATION, initial_angle=angle, plant=plant, out=out,
+                  calls=[(EXCITE_AT, "supervisor", "excite", trigger_request())])
+    return out, res.summary
+
+
+@pytest.fixture(scope="module")
+def tilted(tmp_path_factory):
+    out, summary = _experiment(tmp_path_factory, 3, 0.2, "hubbeam_ros.rig.standin:make_tilted_standin")
+    return out, summary, identify_bags([out], load_rig())
+
+
+@pytest.fixture(scope="module")
+def level(tmp_path_factory):
+    out, summary = _experiment(tmp_path_factory, 4, -0.25, None)
+    return out, summary, identify_bags([out], load_rig())
+
+
+def test_the_experiment_runs_to_its_end_on_the_psd_within_the_amplifier_and_the_spot_is_held_again(tilted):
+    out, s, _ = tilted
+    rig = load_rig()
+    details = [e["detail"] for e in s["phase_timeline"]]
+    print(json.dumps(s["phase_timeline"], indent=1), s["calls"])
+    assert "success=True" in s["calls"][0]["answer"]
+    assert any(d.startswith("excite: done") for d in details)
+    assert not any("aborted" in d for d in details)
+    assert s["final_phase"] == "hold" and s["hold_max_m"] < rig.fine_bound
+    assert s["max_command_v"] <= rig.v_max
+    rec = recording_from_bag(out)
+    k0 = int(EXCITE_AT / rec.dt)
+    assert rec.psd_valid[k0:].all()  # the spot never left the PSD during the experiment
+
+
+def test_the_tilt_is_found_and_its_interval_holds_the_hidden_one(tilted):
+    _, _, doc = tilted
+    e = doc["psd_scale"]
+    truth = math.degrees(draw_tilt(3))
+    lo, hi = e["tilt_deg_95"]
+    print(f"\ntilt {e['tilt_deg']:.2f} deg, 95 % [{lo:.2f}, {hi:.2f}], truth {truth:.2f}; "
+          f"scale {e['scale']:.5f} +/- {e['sigma']:.5f}; {e['n_points']} rest points on {e['n_cells']} counts")
+    assert TILT_RANGE_DEG[0] <= truth <= TILT_RANGE_DEG[1]
+    assert e["pinned"] and e["tilt_found"]
+    assert lo <= truth <= hi
+    assert abs(e["tilt_deg"] - truth) < 1.0  # README: 10.04 deg found for 10.52 deg
+    assert hi - lo < 2.5  # README: [9.23, 10.73] deg
+
+
+def test_a_level_psd_is_not_called_tilted(level):
+    _, s, doc = level
+    e = doc["psd_scale"]
+    print(f"\nscale {e['scale']:.5f}, 95 % {e['scale_95']}; {e['reason']}")
+    assert any(d["detail"].startswith("excite: done") for d in s["phase_timeline"])
+    assert e["pinned"] and not e["tilt_found"]
+    assert e["scale_95"][0] <= 1.0 <= e["scale_95"][1] + 1e-12 or e["scale_95"][1] < 1.0
+    assert e["smallest_tilt_deg"] < 8.0  # the experiment tells the smallest tilt of TILT_RANGE_DEG from none
+
+
+def _true_compliance(bag, rig):
+    """k_p from the bag's /plant/truth hub angle against the recorded torque over the probe windows."""
+    rec = recording_from_bag(bag)
+    st = read_bag(bag, topics=("pointing/status",))["pointing/status"]
+    tr = read_bag(bag, topics=("plant/truth",))["plant/truth"]
+    k = np.round((tr.stamp_ns - rec.meta["t0_ns"]) * 1e-9 / rec.dt).astype(int)
+    hub = np.full(rec.n, np.nan)
+    ok = (k >= 0) & (k < rec.n)
+    hub[k[ok]] = tr["hub_angle"][ok]
+    ks = []
+    for k0, k1 in probe_windows(st, rec.meta["t0_ns"], rec.dt, rec.n):
+        idx = np.arange(k0, k1)
+        tau = rig.motor_gain * rec.voltage[idx - 1]
+        X = np.column_stack([np.ones(len(idx)), tau, np.linspace(-0.5, 0.5, len(idx))])
+        beta, *_ = np.linalg.lstsq(X, hub[idx], rcond=None)
+        ks.append(1.0 / beta[1])
+    return float(np.mean(ks))
+
+
+@pytest.mark.parametrize("case", ["tilted", "level"])
+def test_the_presliding_stiffness_from_the_probe_holds_the_hubs_true_compliance(case, request):
+    bag, _, doc = request.getfixturevalue(case)
+    rig = load_rig()
+    seed = 3 if case == "tilted" else 4
+    f = draw_friction(rig, seed)
+    sigma0 = f["breakaway_ratio"] * rig.coulomb / f["presliding"]
+    p = doc["presliding"][0]
+    true_k = _true_compliance(bag, rig)
+    lo, hi = p["k_p_95"]
+    print(f"\n{case}: k_p {p['k_p']:.0f} +/- {p['sigma']:.0f}, 95 % [{lo:.0f}, {hi:.0f}]; the hub's true "
+          f"compliance {true_k:.0f}; LuGre sigma0 {sigma0:.0f} (ratio {p['k_p'] / sigma0:.3f})")
+    assert p["cycles"] == 3
+    assert lo <= true_k <= hi
+    assert abs(p["k_p"] / true_k - 1.0) < 0.05  # README: 0.967 and 0.980
+    assert 0.88 < p["k_p"] / sigma0 < 0.98  # README: 0.927 and 0.934 of sigma0 on these two stand-ins
+
+
+def test_an_everyday_pointing_run_says_it_cannot_pin_the_tilt(tmp_path):
+    out = tmp_path / "run"
+    run_sim(seed=3, duration=30.0, initial_angle=0.2, plant="hubbeam_ros.rig.standin:make_tilted_standin", out=out)
+    doc = identify_bags([out], load_rig())
+    e = doc["psd_scale"]
+    print(f"\n{e['reason']}")
+    assert not e["pinned"] and not e["tilt_found"]
+    assert "identification experiment" in e["reason"]
+    assert doc["presliding"][0]["k_p"] is None and "no probe" in doc["presliding"][0]["reason"]
