@@ -15,7 +15,8 @@ readings the loop used), seed 5:
 - ``tilt``: a PSD tilted by 15 degrees (stand-in).
 
 Prints the verdict, its parameters, the ranking's head, the best pairs, the
-reason and the CPU time of the diagnosis. ``-v`` shows the diagnosis's progress.
+reason, what the bags' rests say of the PSD tilt (``identifiability``) and the
+CPU time of the diagnosis. ``-v`` shows the diagnosis's progress.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ def run(name: str, make_plant, verbose: bool) -> None:
     print("   ranking:", [(r["effect"], r["gap_after"]) for r in d.doc["ranking"][:4]])
     print("   pairs:", [(p["effect"], p["gap_after"]) for p in d.doc.get("pairs", [])[:3]])
     print("   reason:", v["reason"])
+    print("   PSD tilt from the rests:", d.doc["identifiability"]["psd_tilt"]["reason"])
 
 
 def main(argv: list[str]) -> int:

@@ -226,6 +226,8 @@ def test_json_report_and_model_file(tmp_path):
     assert {"encoder", "strain_a", "strain_b", "psd"} == set(loc["by_channel"][0]["channels"])
     assert all(w["regime"] in ("hub slewing", "settling", "hub at rest") for w in loc["by_time_window"])
     assert (rep / "report.md").is_file() and (rep / "ranking.png").is_file() and (rep / "bag0_modes.png").is_file()
+    tilt = doc["identifiability"]["psd_tilt"]  # this rig has no tilt: not found, and the reason says what pins it
+    assert not tilt["tilt_found"] and tilt["reason"] and "PSD tilt from the hub's rests" in (rep / "report.md").read_text()
     spec = load_model(mod)
     assert spec.deadzone == pytest.approx(0.3, abs=0.05)
 

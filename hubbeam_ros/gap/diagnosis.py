@@ -805,6 +805,7 @@ def diagnose(
         "pairs": pair_rows,
         "consistency": consistency,
         "localization": _localization(preps, rig, None if winner_spec is None else (effect, winner_spec)),
+        "identifiability": _identifiability(preps, rig),
         "metric": {
             "name": "pooled normalized multi-step-ahead prediction RMS",
             "definition": "sqrt(sum over valid (channel, sample) of ((reading - prediction) / sigma_channel)^2 / count); "
@@ -823,6 +824,21 @@ def diagnose(
     }
     _log(progress, f"verdict: {effect} ({reason}); gap {gap_before:.2f} -> {gap_after:.2f}, floor {floor_val:.2f}")
     return Diagnosis(doc, preps, fits, winner_spec, combo_spec, rig, val_res)
+
+
+def _identifiability(preps, rig) -> dict:
+    """What these bags can pin that the fits cannot: the PSD tilt, from the hub's rests in encoder count
+    cells (:mod:`hubbeam_ros.gap.identify`; a pointing bag rests on one or two counts and says so; the
+    identification experiment's bag pins it). Information: the verdict does not use it yet."""
+    from dataclasses import asdict
+
+    from .identify import psd_scale_from_rest, rest_points
+
+    pts = [pt for i, p in enumerate(preps) for pt in rest_points(p.rec, rig, i)]
+    tilt = asdict(psd_scale_from_rest(pts, rig))
+    tilt.pop("posterior", None)
+    return {"psd_tilt": tilt,
+            "presliding_stiffness": "from the identification experiment's probe: hubbeam identify on its bag"}
 
 
 def _sig(rig):

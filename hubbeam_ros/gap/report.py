@@ -72,6 +72,10 @@ def write_report(diagnosis, out_dir: str | Path) -> Path:
                   + (" — earns its second effect." if b["beats_best"] else
                      f" — does not earn its second effect (it needed <= {b.get('needed', float('nan')):.3f})."))
         md.append("")
+    tilt = (doc.get("identifiability") or {}).get("psd_tilt")
+    if tilt:
+        md += [f"PSD tilt from the hub's rests in encoder count cells ({tilt['n_points']} rests on {tilt['n_cells']} "
+               f"counts): {tilt['reason']}.", ""]
     cons = doc.get("consistency") or {}
     if cons:
         md += ["## Is the explanation a constant of the rig?", "",
