@@ -37,12 +37,11 @@ DURATION = 200.0
 
 
 def one(seed: int, root: str) -> dict:
-    from hubbeam_ros.gap.identify import identify_bags, probe_windows
-    from hubbeam_ros.gap.recording import recording_from_bag
+    from hubbeam_ros.gap.identify import identify_bags
+    from hubbeam_ros.gap.truth import probe_compliance
     from hubbeam_ros.nodes.messages import trigger_request
     from hubbeam_ros.rig import load_rig
     from hubbeam_ros.rig.standin import draw_friction, draw_tilt
-    from hubbeam_ros.runtime.bag import read_bag
     from hubbeam_ros.runtime.sim import run_sim
 
     rig = load_rig()
@@ -54,23 +53,11 @@ def one(seed: int, root: str) -> dict:
     c1 = time.process_time()
     doc = identify_bags([out], rig)
     c2 = time.process_time()
-    # the truth, which identify never reads
-    rec = recording_from_bag(out)
-    st = read_bag(out, topics=("pointing/status",))["pointing/status"]
-    tr = read_bag(out, topics=("plant/truth",))["plant/truth"]
-    k = np.round((tr.stamp_ns - rec.meta["t0_ns"]) * 1e-9 / rec.dt).astype(int)
-    hub = np.full(rec.n, np.nan)
-    ok = (k >= 0) & (k < rec.n)
-    hub[k[ok]] = tr["hub_angle"][ok]
-    ks = []
-    for k0, k1 in probe_windows(st, rec.meta["t0_ns"], rec.dt, rec.n):
-        idx = np.arange(k0, k1)
-        X = np.column_stack([np.ones(len(idx)), rig.motor_gain * rec.voltage[idx - 1], np.linspace(-0.5, 0.5, len(idx))])
-        ks.append(1.0 / np.linalg.lstsq(X, hub[idx], rcond=None)[0][1])
+    k_true = probe_compliance(out, rig)  # the truth, which identify never reads
     f = draw_friction(rig, seed)
     done = any(e["detail"].startswith("excite: done") for e in res.summary["phase_timeline"])
     return {"seed": seed, "done": done, "tilt_true": math.degrees(draw_tilt(seed)), "psd_scale": doc["psd_scale"],
-            "presliding": doc["presliding"][0], "k_true": float(np.mean(ks)) if ks else None,
+            "presliding": doc["presliding"][0], "k_true": k_true,
             "sigma0": f["breakaway_ratio"] * rig.coulomb / f["presliding"], "cpu_sim_s": c1 - c0,
             "cpu_identify_s": c2 - c1}
 

@@ -19,14 +19,13 @@ from __future__ import annotations
 import json
 import math
 
-import numpy as np
 import pytest
 
-from hubbeam_ros.gap.identify import identify_bags, probe_windows
+from hubbeam_ros.gap.identify import identify_bags
 from hubbeam_ros.gap.recording import recording_from_bag
+from hubbeam_ros.gap.truth import probe_compliance
 from hubbeam_ros.rig import load_rig
 from hubbeam_ros.rig.standin import TILT_RANGE_DEG, draw_friction, draw_tilt
-from hubbeam_ros.runtime.bag import read_bag
 from hubbeam_ros.runtime.sim import run_sim
 from hubbeam_ros.nodes.messages import trigger_request
 
@@ -92,25 +91,6 @@ def test_a_level_psd_is_not_called_tilted(level):
     assert e["smallest_tilt_deg"] < 8.0  # the experiment tells the smallest tilt of TILT_RANGE_DEG from none
 
 
-def _true_compliance(bag, rig):
-    """k_p from the bag's /plant/truth hub angle against the recorded torque over the probe windows."""
-    rec = recording_from_bag(bag)
-    st = read_bag(bag, topics=("pointing/status",))["pointing/status"]
-    tr = read_bag(bag, topics=("plant/truth",))["plant/truth"]
-    k = np.round((tr.stamp_ns - rec.meta["t0_ns"]) * 1e-9 / rec.dt).astype(int)
-    hub = np.full(rec.n, np.nan)
-    ok = (k >= 0) & (k < rec.n)
-    hub[k[ok]] = tr["hub_angle"][ok]
-    ks = []
-    for k0, k1 in probe_windows(st, rec.meta["t0_ns"], rec.dt, rec.n):
-        idx = np.arange(k0, k1)
-        tau = rig.motor_gain * rec.voltage[idx - 1]
-        X = np.column_stack([np.ones(len(idx)), tau, np.linspace(-0.5, 0.5, len(idx))])
-        beta, *_ = np.linalg.lstsq(X, hub[idx], rcond=None)
-        ks.append(1.0 / beta[1])
-    return float(np.mean(ks))
-
-
 @pytest.mark.parametrize("case", ["tilted", "level"])
 def test_the_presliding_stiffness_from_the_probe_holds_the_hubs_true_compliance(case, request):
     bag, _, doc = request.getfixturevalue(case)
@@ -119,7 +99,7 @@ def test_the_presliding_stiffness_from_the_probe_holds_the_hubs_true_compliance(
     f = draw_friction(rig, seed)
     sigma0 = f["breakaway_ratio"] * rig.coulomb / f["presliding"]
     p = doc["presliding"][0]
-    true_k = _true_compliance(bag, rig)
+    true_k = probe_compliance(bag, rig)
     lo, hi = p["k_p_95"]
     print(f"\n{case}: k_p {p['k_p']:.0f} +/- {p['sigma']:.0f}, 95 % [{lo:.0f}, {hi:.0f}]; the hub's true "
           f"compliance {true_k:.0f}; LuGre sigma0 {sigma0:.0f} (ratio {p['k_p'] / sigma0:.3f})")
