@@ -35,9 +35,10 @@ def test_the_process_keeps_its_own_clock_and_the_motor_moves_the_hub():
         s0 = daq.read(5_000_000_000)
         P_ns = round(rig.dt * 1e9)
         # the first read starts the DAQ, its sample instants lie lead_fraction (0.75) of a period before the
-        # reads; the newest sample whose instant has passed when the read returns is sample 0, or 1 when
-        # the child was slow to see the start (its instant passed meanwhile)
-        assert s0["counter"] in (0, 1)
+        # reads; the newest sample whose instant has passed when the read returns is sample 0, or a later one
+        # when the child was slow to see the start (their instants passed meanwhile: 4 ms late on a loaded
+        # 2-core CI run); the stamp below must match whichever it is
+        assert 0 <= s0["counter"] <= 50
         assert s0["stamp_ns"] == 5_000_000_000 - round(0.75 * P_ns) + s0["counter"] * P_ns
         assert s0["truth"]["hub_angle"] == pytest.approx(0.1, abs=1e-12)  # reset at rest where asked
         assert abs(s0["truth"]["hub_rate"]) < 1e-12
