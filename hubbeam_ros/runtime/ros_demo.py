@@ -18,7 +18,10 @@ held, overruns), ``cpu`` (fraction of one core per process) and ``layout``.
 plant's clock in lock-step. The bench graph starts idle, as on the bench;
 ``--point-delay`` s after the DAQ's first sample the observer calls
 ``point`` (the summary's times count from that first sample, and
-``point_called_at`` says when pointing began).
+``point_called_at`` says when pointing began). ``--excite-at T`` calls the
+supervisor's ``excite`` T s into the run (the identification experiment; the
+answer goes in the summary under ``excite``): with ``--record``, ``hubbeam
+identify OUT/bag`` reads the experiment as the rig's graph recorded it.
 """
 
 from __future__ import annotations
@@ -185,6 +188,11 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
     del qos_profile_sensor_data
+    excite: dict[str, Any] = {}
+    if a.excite_at is not None:
+        from std_srvs.srv import Trigger
+
+        excite_cli = node.create_client(Trigger, f"{ns}/excite")  # made now: discovered by the time it is called
     t_start = time.monotonic()
     cpu0: dict[int, float] = {}
     wall0 = None
@@ -210,6 +218,14 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
         span = a.duration + (a.point_delay if a.graph == "bench" else 0.0)  # the pointing gets the whole duration
         while truth[-1][0] - first < span * 1e9 and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
+            if a.excite_at is not None and "future" not in excite and truth[-1][0] - first >= a.excite_at * 1e9:
+                if excite_cli.service_is_ready():
+                    excite["future"] = excite_cli.call_async(Trigger.Request())
+                    excite["called_at"] = round((truth[-1][0] - first) * 1e-9, 3)
+                    print(f"ros-demo: called {ns}/excite at t = {excite['called_at']:.1f} s", file=sys.stderr)
+            if "future" in excite and "answer" not in excite and excite["future"].done():
+                r = excite["future"].result()
+                excite["answer"] = {"success": bool(r.success), "message": r.message}
             if launch.poll() is not None:
                 raise RuntimeError(f"the launch exited with {launch.returncode} during the run; see {out / 'launch.log'}")
             if time.monotonic() >= next_report:
@@ -306,6 +322,8 @@ def run_demo(a: argparse.Namespace) -> dict[str, Any]:
                            "detail": c["detail"]} for c in transitions],
         "supervisor_message": sup.get("_message", ""),
     })
+    if a.excite_at is not None:
+        summary["excite"] = {k: v for k, v in excite.items() if k != "future"} or {"answer": "never called (no service)"}
     for p in procs:
         if p.pid in cpu0 and p.pid in cpu1:
             name = names.get(p.pid, "?")
@@ -339,6 +357,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--namespace", default="hubbeam")
     ap.add_argument("--out", default="bags/ros-demo")
     ap.add_argument("--record", action="store_true", help="record every topic to OUT/bag (ros2 bag record)")
+    ap.add_argument("--excite-at", type=float, default=None, metavar="T",
+                    help="call the supervisor's excite T s into the run (the identification experiment)")
     ap.add_argument("--loop-latency", type=float, default=0.0,
                     help="sim graph: the loop's latency designed in, s (sim.launch.py loop_latency:=)")
     ap.add_argument("--keystore", default=None, metavar="DIR",
