@@ -118,3 +118,38 @@ def test_an_everyday_pointing_run_says_it_cannot_pin_the_tilt(tmp_path):
     assert not e["pinned"] and not e["tilt_found"]
     assert "identification experiment" in e["reason"]
     assert doc["presliding"][0]["k_p"] is None and "no probe" in doc["presliding"][0]["reason"]
+
+
+def test_a_non_finite_reading_inside_a_rest_makes_no_rest_point_and_leaves_the_posterior_finite():
+    """A synthetic bag, no simulation: the hub at rest 3 s on each of two counts, the PSD reading it at a
+    scale of 1.01 through 1 LSB of noise; one encoder sample and one PSD sample (flagged valid after the
+    fact, as a damaged bag might leave it) are NaN inside the rests. Their windows must give no rest point
+    (a NaN encoder once became count -2**63), and the scale's posterior must stay finite and hold 1.01."""
+    import numpy as np
+
+    from hubbeam_ros.gap.identify import psd_scale_from_rest, rest_points
+    from hubbeam_ros.gap.recording import Recording
+
+    rig = load_rig()
+    q, dt = rig.encoder_resolution, 1e-3
+    n = 6000
+    t = np.arange(n) * dt
+    theta = np.where(t < 3.0, 5.3 * q, 6.2 * q)  # inside counts 5 and 6, off their centres
+    rng = np.random.default_rng(0)
+    x = 1.01 * rig.D * theta + 40e-6 + rng.normal(0.0, rig.psd_lsb, n)
+    enc = np.round(theta / q) * q
+    enc[1500] = np.nan
+    rec = Recording(t=t, voltage=np.zeros(n), encoder=enc, strain_a=np.zeros(n), strain_b=np.zeros(n),
+                    psd_x=x.copy(), psd_valid=np.ones(n, dtype=bool), source="synthetic")
+    rec.psd_x[4500] = np.nan
+    rec.psd_valid[:] = True
+    pts = rest_points(rec, rig)
+    assert pts and {p.count for p in pts} == {5, 6}
+    assert all(math.isfinite(p.x) and math.isfinite(p.sigma) for p in pts)
+    W = int(round(1.0 / dt))  # about one period of the stuck beam's mode
+    for k_bad in (1500, 4500):
+        assert not any(p.k <= k_bad < p.k + 0.9 * W for p in pts), f"a rest point spans the NaN at {k_bad}"
+    fit = psd_scale_from_rest(pts, rig)
+    assert fit.scale is not None and math.isfinite(fit.scale)
+    lo, hi = fit.scale_95
+    assert lo <= 1.01 <= hi

@@ -145,9 +145,13 @@ def rest_points(rec: Recording, rig: Rig, bag: int = 0) -> list[RestPoint]:
     under :data:`REST_QUIET_LSB` LSB); the mean reading of each, consecutive ones at the same position
     merged. Every sample of such a window had the hub inside the count's cell."""
     q = rig.encoder_resolution
-    c = np.round(np.asarray(rec.encoder, dtype=float) / q).astype(np.int64)
+    enc = np.asarray(rec.encoder, dtype=float)
     x = np.asarray(rec.psd_x, dtype=float)
-    v = np.asarray(rec.psd_valid, dtype=bool)
+    # a sample with a non-finite reading of either sensor (a dropped message, a bad bag) belongs to no rest
+    fin = np.isfinite(enc)
+    c = np.zeros(len(enc), dtype=np.int64)
+    c[fin] = np.round(enc[fin] / q).astype(np.int64)
+    v = np.asarray(rec.psd_valid, dtype=bool) & np.isfinite(x) & fin
     W = max(4, int(round(_ringing_period(rig) / rec.dt)))
     ramp = np.linspace(-1.0, 1.0, W)
     quiet = REST_QUIET_LSB * rig.psd_lsb
