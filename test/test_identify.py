@@ -109,6 +109,34 @@ def test_the_presliding_stiffness_from_the_probe_holds_the_hubs_true_compliance(
     assert 0.88 < p["k_p"] / sigma0 < 0.98  # README: 0.927 and 0.934 of sigma0 on these two stand-ins
 
 
+def test_psd_readings_dropped_as_a_real_recorder_drops_them_still_give_both_estimates(tilted):
+    """``ros2 bag record`` takes the PSD best effort: on a 200 s real-ROS run of the experiment (README) it
+    lost 1.8 % of the readings, in runs of 1 to 6. The same losses cut into the embedded run's bag must not
+    end the rests or the probe: the tilt's and the stiffness's intervals still hold the truth."""
+    import numpy as np
+
+    from hubbeam_ros.gap.identify import presliding_from_probe, probe_windows, psd_scale_from_rest, rest_points
+    from hubbeam_ros.runtime.bag import read_bag
+
+    bag, _, _ = tilted
+    rig = load_rig()
+    rec = recording_from_bag(bag)
+    rng = np.random.default_rng(11)
+    starts = rng.choice(rec.n - 10, size=int(0.018 * rec.n / 2.2), replace=False)
+    for k, m in zip(starts, rng.choice([1, 2, 2, 2, 3, 6], size=len(starts))):
+        rec.psd_x[k : k + m] = np.nan
+        rec.psd_valid[k : k + m] = False
+    print(f"\n{(~rec.psd_valid).mean():.2%} of the PSD readings dropped")
+    fit = psd_scale_from_rest(rest_points(rec, rig), rig)
+    truth = math.degrees(draw_tilt(3))
+    assert fit.pinned and fit.tilt_found and fit.tilt_deg_95[0] <= truth <= fit.tilt_deg_95[1], fit
+    st = read_bag(bag, topics=("pointing/status",))["pointing/status"]
+    w = probe_windows(st, rec.meta.get("t0_ns", 0), rec.dt, rec.n)
+    p = presliding_from_probe(rec, rig, w, fit.scale, fit.sigma)
+    print(f"tilt {fit.tilt_deg:.2f} deg {fit.tilt_deg_95} (truth {truth:.2f}); k_p {p.k_p} {p.k_p_95}")
+    assert p.cycles == 3 and p.k_p_95[0] <= probe_compliance(bag, rig) <= p.k_p_95[1], p.reason
+
+
 def test_an_everyday_pointing_run_says_it_cannot_pin_the_tilt(tmp_path):
     out = tmp_path / "run"
     run_sim(seed=3, duration=30.0, initial_angle=0.2, plant="hubbeam_ros.rig.standin:make_tilted_standin", out=out)
@@ -123,8 +151,9 @@ def test_an_everyday_pointing_run_says_it_cannot_pin_the_tilt(tmp_path):
 def test_a_non_finite_reading_inside_a_rest_makes_no_rest_point_and_leaves_the_posterior_finite():
     """A synthetic bag, no simulation: the hub at rest 3 s on each of two counts, the PSD reading it at a
     scale of 1.01 through 1 LSB of noise; one encoder sample and one PSD sample (flagged valid after the
-    fact, as a damaged bag might leave it) are NaN inside the rests. Their windows must give no rest point
-    (a NaN encoder once became count -2**63), and the scale's posterior must stay finite and hold 1.01."""
+    fact, as a damaged bag might leave it) are NaN inside the rests. The encoder's must end the rest (a NaN
+    encoder once became count -2**63); the PSD's is a dropped reading, left out of its window's mean (a real
+    ros2-bag-record bag drops about 2 % of them); the scale's posterior must stay finite and hold 1.01."""
     import numpy as np
 
     from hubbeam_ros.gap.identify import psd_scale_from_rest, rest_points
@@ -141,14 +170,14 @@ def test_a_non_finite_reading_inside_a_rest_makes_no_rest_point_and_leaves_the_p
     enc[1500] = np.nan
     rec = Recording(t=t, voltage=np.zeros(n), encoder=enc, strain_a=np.zeros(n), strain_b=np.zeros(n),
                     psd_x=x.copy(), psd_valid=np.ones(n, dtype=bool), source="synthetic")
-    rec.psd_x[4500] = np.nan
+    rec.psd_x[3200] = np.nan
     rec.psd_valid[:] = True
     pts = rest_points(rec, rig)
     assert pts and {p.count for p in pts} == {5, 6}
     assert all(math.isfinite(p.x) and math.isfinite(p.sigma) for p in pts)
     W = int(round(1.0 / dt))  # about one period of the stuck beam's mode
-    for k_bad in (1500, 4500):
-        assert not any(p.k <= k_bad < p.k + 0.9 * W for p in pts), f"a rest point spans the NaN at {k_bad}"
+    assert not any(p.k <= 1500 < p.k + 0.9 * W for p in pts), "a rest point spans the NaN encoder sample"
+    assert any(p.k <= 3200 < p.k + W for p in pts), "a dropped PSD reading ended the rest"
     fit = psd_scale_from_rest(pts, rig)
     assert fit.scale is not None and math.isfinite(fit.scale)
     lo, hi = fit.scale_95

@@ -52,7 +52,7 @@ import numpy as np
 
 from ..rig.params import Rig
 from .estimator import channel_sigmas
-from .recording import Recording
+from .recording import MAX_HOLE, Recording
 
 __all__ = [
     "ScaleFit",
@@ -90,6 +90,10 @@ PROBE_DETAIL = "excite: probe"
 #: Samples dropped at each end of a probe window (the switch from the fine stage to the sine and back).
 PROBE_TRIM = 0.2  # s
 Z95 = 1.959964
+#: Longest run of PSD samples missing from a bag that a rest or the probe bridges: the loader's bound for
+#: a dropped message or a few (``ros2 bag record`` takes sensor topics best effort; on a 200 s real-ROS
+#: run it lost 1.8 % of the PSD's, in runs of 1 to 6); the spot leaving the range lasts far longer.
+PSD_MISSING_MAX = MAX_HOLE
 
 
 @dataclass(frozen=True)
@@ -151,7 +155,8 @@ def rest_points(rec: Recording, rig: Rig, bag: int = 0) -> list[RestPoint]:
     fin = np.isfinite(enc)
     c = np.zeros(len(enc), dtype=np.int64)
     c[fin] = np.round(enc[fin] / q).astype(np.int64)
-    v = np.asarray(rec.psd_valid, dtype=bool) & np.isfinite(x) & fin
+    got = np.asarray(rec.psd_valid, dtype=bool) & np.isfinite(x)
+    v = _bridged(got) & fin  # the PSD in range, short drop-outs of the recording bridged
     W = max(4, int(round(_ringing_period(rig) / rec.dt)))
     ramp = np.linspace(-1.0, 1.0, W)
     quiet = REST_QUIET_LSB * rig.psd_lsb
@@ -164,8 +169,11 @@ def rest_points(rec: Recording, rig: Rig, bag: int = 0) -> list[RestPoint]:
         if not v[a] or b - a < W:
             continue
         for w0 in range(a, b - W + 1, W // 2):
-            s = x[w0 : w0 + W]
-            sd = float(np.std(s - np.polyval(np.polyfit(ramp, s, 1), ramp)))
+            g = got[w0 : w0 + W]
+            s, rp = x[w0 : w0 + W][g], ramp[g]
+            if len(s) < 0.9 * W:
+                continue
+            sd = float(np.std(s - np.polyval(np.polyfit(rp, s, 1), rp)))
             if sd >= quiet:
                 continue
             m = float(np.mean(s))
@@ -174,6 +182,17 @@ def rest_points(rec: Recording, rig: Rig, bag: int = 0) -> list[RestPoint]:
                 continue  # the same rest as the window before
             pts.append(RestPoint(int(w0), int(c[a]), m, sd / math.sqrt(W / REST_CORRELATION), bag))
     return pts
+
+
+def _bridged(ok: np.ndarray, longest: int = PSD_MISSING_MAX) -> np.ndarray:
+    """``ok`` with its interior runs of at most ``longest`` False samples set True."""
+    ok = np.asarray(ok, dtype=bool)
+    out = ok.copy()
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], (~ok).astype(np.int8), [0]))))
+    for a, b in edges.reshape(-1, 2):
+        if 0 < a and b < len(ok) and b - a <= longest:
+            out[a:b] = True
+    return out
 
 
 def _ringing_period(rig: Rig) -> float:
@@ -288,10 +307,11 @@ def presliding_from_probe(rec: Recording, rig: Rig, windows: Sequence[tuple[int,
                         **empty)
     x = np.asarray(rec.psd_x, dtype=float)
     V = np.asarray(rec.voltage, dtype=float)
+    got = np.asarray(rec.psd_valid, dtype=bool) & np.isfinite(x)
     ks, errs, amps, swings, holds, creeps = [], [], [], [], [], []
     for k0, k1 in windows:
         idx = np.arange(max(k0, 1), k1)
-        if not rec.psd_valid[idx].all():
+        if not _bridged(got)[idx].all():
             return ProbeFit(reason="the spot left the PSD during the probe: the hub slipped", **empty)
         if np.ptp(rec.encoder[idx]) > 1.5 * rig.encoder_resolution:
             return ProbeFit(reason="the encoder moved more than a count during the probe: the hub slid, not stuck",
@@ -304,10 +324,11 @@ def presliding_from_probe(rec: Recording, rig: Rig, windows: Sequence[tuple[int,
         m = int(len(idx) * rec.dt // period)
         for c in range(m):
             sl = slice(int(round(c * period / rec.dt)), int(round((c + 1) * period / rec.dt)))
+            g = got[idx][sl]  # the readings the bag has (a dropped one is left out, not filled)
             # a trend: under a held preload the DAC's steps ring the hub and a hysteretic bearing creeps
-            X = np.column_stack([np.ones(sl.stop - sl.start), tau[sl], np.linspace(-0.5, 0.5, sl.stop - sl.start)])
-            beta, *_ = np.linalg.lstsq(X, theta[sl], rcond=None)
-            r = theta[sl] - X @ beta
+            X = np.column_stack([np.ones(sl.stop - sl.start), tau[sl], np.linspace(-0.5, 0.5, sl.stop - sl.start)])[g]
+            beta, *_ = np.linalg.lstsq(X, theta[sl][g], rcond=None)
+            r = theta[sl][g] - X @ beta
             cov = np.linalg.inv(X.T @ X) * float(np.mean(r**2))
             if not beta[1] > 0:
                 return ProbeFit(reason="the hub does not follow the probe's torque (slope <= 0)", **empty)

@@ -34,6 +34,7 @@ def probe_compliance(bag: str | Path, rig: Rig) -> float | None:
     ks = []
     for k0, k1 in probe_windows(st, rec.meta["t0_ns"], rec.dt, rec.n):
         idx = np.arange(k0, k1)
+        idx = idx[np.isfinite(hub[idx])]  # a real-ROS run records the truth at a tenth of the rate
         X = np.column_stack([np.ones(len(idx)), rig.motor_gain * rec.voltage[idx - 1], np.linspace(-0.5, 0.5, len(idx))])
         ks.append(1.0 / np.linalg.lstsq(X, hub[idx], rcond=None)[0][1])
     return float(np.mean(ks)) if ks else None
