@@ -143,7 +143,8 @@ def test_fitted_spring_model_reproduces_stuck_response_better_than_nominal():
 
 
 def test_step_matrices_of_any_length_agree_with_the_matrix_exponential():
-    """StepMatrices (flows composed from powers of two of 1 us) against scipy's expm of each length."""
+    """StepMatrices (flows composed from powers of two of 1 us, and the modal flow of a state) against
+    scipy's expm of each length."""
     from hubbeam_ros.rig import load_rig_dict, make_standin
     from hubbeam_ros.rig.model import StepMatrices, zoh
 
@@ -155,6 +156,9 @@ def test_step_matrices_of_any_length_agree_with_the_matrix_exponential():
         P0, G0 = zoh(lin.A, lin.B, h)
         assert np.abs(P - P0).max() <= 1e-12 * np.abs(P0).max(), h
         assert np.abs(G - G0).max() <= 1e-12 * np.abs(G0).max(), h
+        x, u = rng.normal(size=len(P0)), rng.normal(size=G0.shape[1])
+        y0 = P0 @ x + G0 @ u
+        assert np.abs(st.flow(h, x, u) - y0).max() <= 1e-12 * np.abs(y0).max(), h  # the modal form
 
 
 def test_a_jittered_step_costs_no_matrix_exponential_per_tick(monkeypatch):
@@ -177,3 +181,45 @@ def test_a_jittered_step_costs_no_matrix_exponential_per_tick(monkeypatch):
     for k, h in enumerate(1e-3 + rng.uniform(-2e-4, 2e-4, 2000)):
         plant.advance(2.0 * np.sin(k * 3e-3), h)
     assert calls[0] <= 40, calls[0]  # the powers of two up to the longest step, per linear phase
+
+
+def _plant_of(kind):
+    from hubbeam_ros.rig import load_rig, load_rig_dict, make_standin
+    from hubbeam_ros.rig.friction import SpringStiction
+    from hubbeam_ros.rig.plant import HubBeamPlant
+
+    if kind == "lugre":
+        return make_standin(load_rig_dict(), 0)
+    rig = load_rig()
+    if kind == "spring":
+        p = HubBeamPlant(rig)
+        return HubBeamPlant(rig, friction=SpringStiction.from_rig(rig, p.model.J_total))
+    return HubBeamPlant(rig)
+
+
+@pytest.mark.parametrize("standin", ["lugre", "spring", "nominal"])
+def test_a_period_cut_into_two_uneven_steps_follows_the_same_physics(standin):
+    """A real timer's jitter: each 1 ms period of a stick-slip run (a 2 V pulse, then rest) cut at a random
+    point into two steps of the same command. The LuGre stand-in then integrates a sub-step remainder
+    through the modal flow, the spring-stiction and the nominal plants their phases through it: the hub
+    angle and the gauge must stay with the whole-period run (the LuGre sub-steps differ, so to its
+    integration error, and the spring's events are located on each step's own dyadic grid)."""
+    rng = np.random.default_rng(5)
+    a, b = _plant_of(standin), _plant_of(standin)
+    a.reset(0.0)
+    b.reset(0.0)
+    ya, yb = [], []
+    for k in range(3000):
+        v = 2.0 if k < 400 else 0.0
+        a.advance(v, 1e-3)
+        c = rng.uniform(0.05e-3, 0.95e-3)
+        b.advance(v, c)
+        b.advance(v, 1e-3 - c)
+        ya.append((a.outputs()["hub_angle"], a.outputs()["strain_a"]))
+        yb.append((b.outputs()["hub_angle"], b.outputs()["strain_a"]))
+    ya, yb = np.array(ya), np.array(yb)
+    span = np.ptp(ya, axis=0)
+    err = np.abs(ya - yb).max(axis=0) / span
+    print(f"\n{standin}: hub angle within {err[0]:.1e}, strain within {err[1]:.1e} of their ranges")
+    assert span[0] > 0.01 and span[1] > 0  # the pulse slid the hub (it did not stay stuck)
+    assert err[0] < 5e-4 and err[1] < 1e-3  # measured: LuGre 2.0e-6 / 9.3e-6, spring 6e-9 / 3e-8, nominal 8.5e-5 / 1.6e-4

@@ -113,6 +113,11 @@ def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
     return e[:n, :n], e[:n, n:]
 
 
+#: :meth:`StepMatrices.flow` uses the modal form only when the eigenvectors' condition number is below this
+#: (the stand-in's sliding hub: 480; its rounding error then stays near 1e-14 of the exponential's).
+MODAL_MAX_COND = 1e6
+
+
 class StepMatrices:
     """ZOH transition matrices of ``(A, B)`` for any step length, without a matrix exponential per length.
 
@@ -125,7 +130,8 @@ class StepMatrices:
     product is exact up to rounding (within 1e-13 of :func:`zoh` here, test_rig_plant.py); the
     cost is at most one small matrix product per bit of ``m`` (10 for 1 ms),
     whatever ``h`` is: a real timer's jitter no longer costs an exponential
-    per tick.
+    per tick. :meth:`flow` applies the flow of any length to a state without
+    forming a matrix (the modal form), cheaper still.
     """
 
     def __init__(self, A: np.ndarray, B: np.ndarray, quantum: float = 1e-6) -> None:
@@ -137,11 +143,46 @@ class StepMatrices:
         self._M[:n, n:] = B
         self._pow: list[np.ndarray] = []  # _pow[k]: the augmented flow over 2^k quanta
         self._eye = np.eye(n + m)
+        self._A, self._B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+        self._modal: tuple | None | bool = False  # False: not tried yet; None: A is not safely diagonalisable
 
     def _power(self, k: int) -> np.ndarray:
         while len(self._pow) <= k:
             self._pow.append(sla.expm(self._M * (self.quantum * (1 << len(self._pow)))))
         return self._pow[k]
+
+    def _modal_form(self):
+        """``A = V diag(lam) V^-1`` when that is safe (distinct eigenvalues, V well conditioned), else None."""
+        if self._modal is False:
+            self._modal = None
+            lam, V = np.linalg.eig(self._A)
+            if np.linalg.cond(V) < MODAL_MAX_COND:
+                Vi = np.linalg.inv(V)
+                scale = max(float(np.abs(self._A).max()), 1e-300)
+                if np.abs((V * lam) @ Vi - self._A).max() <= 1e-10 * scale:
+                    # an exact zero eigenvalue (a free rigid mode) as 1e-200: exp(z) is then 1 and
+                    # expm1(z) / lam is h to the last bit, with no branch per step
+                    lam = np.where(lam == 0.0, 1e-200, lam)
+                    self._modal = (lam, V, Vi, Vi @ self._B, 1.0 / lam)
+        return self._modal
+
+    def flow(self, h: float, x: np.ndarray, u) -> np.ndarray:
+        """``Phi(h) x + Gamma(h) u`` without forming the matrices: a constant handful of vector operations.
+
+        In modal coordinates when ``A`` is diagonalisable (``exp(lam h)`` per mode, the input through
+        ``(exp(lam h) - 1) / lam``, ``h`` for a zero eigenvalue); otherwise through :meth:`augmented`.
+        """
+        if not h > 0:
+            raise ValueError(f"step length must be positive, got {h}")
+        md = self._modal_form()
+        if md is None:
+            E = self.augmented(h)
+            n = self.n
+            return E[:n, :n] @ x + E[:n, n:] @ np.asarray(u, dtype=float)
+        lam, V, Vi, ViB, inv_lam = md
+        z = lam * h
+        w = np.exp(z) * (Vi @ x) + (np.expm1(z) * inv_lam) * (ViB @ np.asarray(u, dtype=float))
+        return (V @ w).real
 
     def __call__(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         E = self.augmented(h)

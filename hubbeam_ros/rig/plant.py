@@ -245,26 +245,45 @@ class HubBeamPlant:
             self._cache[k] = m
         return m
 
+    def _flow(self, key: str, lin, h: float, x: np.ndarray, u) -> np.ndarray:
+        """The linear phase's exact flow over ``h`` from ``x`` under the held input ``u``: the period's
+        (or any cached length's) matrices, else :meth:`StepMatrices.flow`, whose cost does not depend on
+        ``h`` (a timer's jitter forms no matrix)."""
+        m = self._cache.get((key, round(h, 12)))
+        if m is None and abs(h - self.rig.dt) < 1e-12:
+            m = self._mats(key, lin, h)
+        if m is not None:
+            return m[0] @ x + m[1] @ u
+        return self._stepper(key, lin).flow(h, x, u)
+
     def _advance_const(self, h: float) -> None:
         f = self.friction
         v = self._motor_voltage()
         if isinstance(f, NominalFriction):
-            Phi, Gam = self._mats("slide", self._lin_slide, h)
             w = self.x[self.nd]
             tau = f.coulomb * math.tanh(w / f.tanh_velocity) + f.viscous * w
-            self.x = Phi @ self.x + Gam @ (v, -tau)
+            self.x = self._flow("slide", self._lin_slide, h, self.x, (v, -tau))
         elif isinstance(f, SpringStiction):
             self._advance_hybrid(v, h)
         else:
-            n = max(1, int(math.ceil(h / self.substep - 1e-9)))
-            hs = h / n
-            Phi, Gam = self._mats("slide", self._lin_slide, hs)
-            g0, g1 = Gam[:, 0] * v, Gam[:, 1]
+            # whole substeps of one length (the period divided evenly: cached matrices), then the rest
+            # of a step that is not whole substeps (a timer's jitter) by one flow of its own length
+            s0 = self.rig.dt / max(1, math.ceil(self.rig.dt / self.substep - 1e-9))
+            n = int(h / s0 + 1e-9)
+            r = h - n * s0
+            if r <= 1e-9 * s0:
+                r = 0.0
             nd = self.nd
             x = self.x
-            for _ in range(n):
-                tau = f.step(float(x[nd]), hs)
-                x = Phi @ x + g0 - g1 * tau
+            if n:
+                Phi, Gam = self._mats("slide", self._lin_slide, s0)
+                g0, g1 = Gam[:, 0] * v, Gam[:, 1]
+                for _ in range(n):
+                    tau = f.step(float(x[nd]), s0)
+                    x = Phi @ x + g0 - g1 * tau
+            if r > 0.0:
+                tau = f.step(float(x[nd]), r)
+                x = self._stepper("slide", self._lin_slide).flow(r, x, (v, -tau))
             self.x = x
 
     # stick-slip with a presliding spring: exact phases with located events
@@ -286,14 +305,12 @@ class HubBeamPlant:
         f: SpringStiction = self.friction
         nd = self.nd
         if self.stuck:
-            Phi, Gam = self._mats("stuck", self._lin_stuck, h)
-            x1 = Phi @ self.x + Gam @ (v, f.k_p * self.anchor)
+            x1 = self._flow("stuck", self._lin_stuck, h, self.x, (v, f.k_p * self.anchor))
             if f.k_p * abs(x1[0] - self.anchor) < f.breakaway:
                 self.x = x1
                 return
         else:
-            Phi, Gam = self._mats("sliding", self._lin_sliding, h)
-            x1 = Phi @ self.x + Gam @ (v, -self.slide_dir * f.coulomb)
+            x1 = self._flow("sliding", self._lin_sliding, h, self.x, (v, -self.slide_dir * f.coulomb))
             if self.slide_dir * x1[nd] > 0.0:
                 self.x = x1
                 return
