@@ -145,6 +145,31 @@ def test_stick_slip_prediction_follows_the_exact_hybrid_plant():
     assert min(abs(m["hz"] - 1.0) for m in modes) < 0.03
 
 
+def test_the_floor_twins_shifted_starts_share_one_run_as_separate_runs_would_give():
+    """The floor's three twins start a fraction of a count apart and share one simulation, shifted
+    (twin_recordings): against each twin simulated on its own from its shifted start (the plant stepped
+    again), the encoder reads the same counts and the gauges and the PSD the same codes."""
+    from hubbeam_ros.gap.floor import FLOOR_MODES, twin_recordings
+
+    v = _pulses(3000, seed=2)
+    x0 = np.zeros(10)
+    x0[0] = 0.01
+    rec = recording_from_outputs(RIG, {"hub_angle": np.zeros(3000), "strain_a": np.zeros(3000),
+                                       "strain_b": np.zeros(3000), "spot_x": np.zeros(3000)}, v, None)
+    shifts = [-0.4 * RIG.encoder_resolution, 0.0, 0.37 * RIG.encoder_resolution]
+    shared = twin_recordings(rec, RIG, x0, shifts, [7, 8, 9])
+    for sh, seed, tw in zip(shifts, [7, 8, 9], shared):
+        plant = HubBeamPlant(RIG, model=hub_beam_model(RIG, FLOOR_MODES), geometry="exact")
+        plant.reset(x0[0] + sh)
+        out = simulate(plant, v, RIG.dt)
+        theta = np.asarray(out["hub_angle"])
+        assert np.ptp(theta) > 0.01  # the pulses moved the hub
+        alone = twin_recordings(rec, RIG, np.r_[x0[0] + sh, x0[1:]], [0.0], [seed])[0]
+        assert np.array_equal(tw.encoder, alone.encoder)
+        # the same noise draws on outputs equal to rounding: a code may differ only at an A/D edge
+        assert np.mean(tw.strain_a != alone.strain_a) < 1e-3 and np.mean(tw.psd_x != alone.psd_x) < 1e-3
+
+
 def test_modal_estimate_recovers_frequency_and_damping():
     """A 1.0 Hz, 1 % damped plus a 6.78 Hz, 1.5 % damped decay: both recovered within 1 % in
     frequency and 20 % in damping (4 s window, decimated to 100 Hz)."""

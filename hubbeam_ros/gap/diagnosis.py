@@ -109,6 +109,9 @@ class Prepared:
     free_nominal: np.ndarray  # (n, 4)
     regimes: list[str] = field(default_factory=list)
     rig: Rig | None = None
+    #: per spec (``ModelSpec.key()``) scored on the fit segments: the per-segment sums of squares and
+    #: counts of its residuals, so that a grid point met again (a zoom's centre) is not predicted again
+    memo: dict = field(default_factory=dict, init=False, repr=False)  # not carried by replace()
 
 
 def prepare(rec: Recording, rig: Rig, role: str, horizon: float = HORIZON, seed: int = 0) -> Prepared:
@@ -216,9 +219,43 @@ def _segment_robust(per: list) -> np.ndarray:
     return np.exp(0.5 * num / np.maximum(den, 1))
 
 
-def _objective(specs: list[ModelSpec], preps: list[Prepared], rig: Rig, robust: bool):
-    g, per = _score(specs, preps, "fit", rig)
-    return (_segment_robust(per) if robust else g), g, per
+def _objective(specs: list[ModelSpec], preps: list[Prepared], rig: Rig, robust: bool, need_residuals: bool = True):
+    """``(objective, pooled gap, residuals per prep)`` of each spec on the fit segments. Without
+    ``need_residuals`` the residuals are None and a spec already scored on these preps is not predicted
+    again (its segment sums are remembered on each prep)."""
+    keys = [s.key() for s in specs]
+    if need_residuals:
+        g, per = _score(specs, preps, "fit", rig)
+        _remember(keys, preps, per)
+        return (_segment_robust(per) if robust else g), g, per
+    todo = [i for i, k in enumerate(keys) if any(k not in p.memo for p in preps if len(p.fit_idx))]
+    if todo:
+        _, per = _score([specs[i] for i in todo], preps, "fit", rig)
+        _remember([keys[i] for i in todo], preps, per)
+    ss = np.zeros(len(specs))
+    cnt = np.zeros(len(specs))
+    num = np.zeros(len(specs))
+    for p in preps:
+        if not len(p.fit_idx):
+            continue
+        for i, k in enumerate(keys):
+            s_seg, n_seg = p.memo[k]
+            ss[i] += s_seg.sum()
+            cnt[i] += n_seg.sum()
+            num[i] += (n_seg * np.log(s_seg / np.maximum(n_seg, 1) + 1e-9)).sum()
+    g = np.sqrt(ss / np.maximum(cnt, 1))
+    return (np.exp(0.5 * num / np.maximum(cnt, 1)) if robust else g), g, None
+
+
+def _remember(keys: list, preps: list[Prepared], per: list) -> None:
+    for p, r in zip(preps, per):
+        if r is None:
+            continue
+        ok = np.isfinite(r)
+        s_seg = np.where(ok, r * r, 0.0).sum(axis=(2, 3))  # (G, S')
+        n_seg = ok.sum(axis=(2, 3))
+        for i, k in enumerate(keys):
+            p.memo[k] = (s_seg[i], n_seg[i])
 
 
 def _corr_length(r: np.ndarray) -> float:
@@ -279,7 +316,7 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
     pts = np.array(np.meshgrid(*axes, indexing="ij")).reshape(dim, -1).T
     vals = [[float(p.from_u(u)) for p, u in zip(ps, pt)] for pt in pts]
     robust = cand.robust
-    gaps, _, _ = _objective([cand.spec(nominal, v) for v in vals], preps, rig, robust)
+    gaps, _, _ = _objective([cand.spec(nominal, v) for v in vals], preps, rig, robust, need_residuals=False)
     evals += len(vals)
     i = int(np.argmin(gaps))
     centre = pts[i]
@@ -294,7 +331,7 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
             faxes.append(np.linspace(a, b, nf))
         fpts = np.array(np.meshgrid(*faxes, indexing="ij")).reshape(dim, -1).T
         fvals = [[float(p.from_u(u)) for p, u in zip(ps, pt)] for pt in fpts]
-        fgaps, fpooled, _ = _objective([cand.spec(nominal, v) for v in fvals], preps, rig, robust)
+        fgaps, fpooled, _ = _objective([cand.spec(nominal, v) for v in fvals], preps, rig, robust, need_residuals=False)
         evals += len(fvals)
         J = (fgaps**2).reshape([nf] * dim)
         j = np.unravel_index(int(np.argmin(J)), J.shape)

@@ -16,8 +16,8 @@ is then ``x + (1/s - 1) dx_strain``, without running the filter again.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
-import math
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from ..rig.params import Rig
 from .model import ModelSpec, linear_parts, nominal_spec
 from .recording import Recording
 
-__all__ = ["KalmanEstimate", "kalman_estimate", "channel_sigmas", "measurement_matrix"]
+__all__ = ["KalmanEstimate", "kalman_estimate", "kalman_estimates", "channel_sigmas", "measurement_matrix"]
 
 
 def channel_sigmas(rig: Rig) -> np.ndarray:
@@ -87,8 +87,13 @@ def _gain(Phi, G, C, Q, R) -> np.ndarray:
     return (P @ Cn.T @ np.linalg.inv(S)) / s[None, :]
 
 
-def kalman_estimate(
-    rec: Recording,
+def kalman_estimate(rec: Recording, rig: Rig, **kw) -> KalmanEstimate:
+    """Run the nominal-model Kalman filter over ``rec`` (:func:`kalman_estimates` of one recording)."""
+    return kalman_estimates([rec], rig, **kw)[0]
+
+
+def kalman_estimates(
+    recs: Sequence[Recording],
     rig: Rig,
     *,
     spec: ModelSpec | None = None,
@@ -97,8 +102,10 @@ def kalman_estimate(
     modal_sigma: float = 0.05,
     strain_model_lsb: float = 1.0,
     psd_model_lsb: float = 2.0,
-) -> KalmanEstimate:
-    """Run the nominal-model Kalman filter over ``rec``.
+) -> list[KalmanEstimate]:
+    """Run the nominal-model Kalman filter over each of ``recs`` (of one length and sample time), side by
+    side in one pass over the samples (the floor's twins: the loop's cost is per sample, nearly not per
+    recording).
 
     The state is augmented with an unmodelled hub torque ``d`` (a random
     walk), so that the filter's hub rate does not lag when the rig's
@@ -116,8 +123,11 @@ def kalman_estimate(
         Model error allowed on the gauges and the PSD (two-mode truncation),
         in LSB, added to the sensors' noise and quantisation.
     """
+    recs = list(recs)
+    if not recs or any(r.n != recs[0].n or r.dt != recs[0].dt for r in recs):
+        raise ValueError("kalman_estimates needs recordings of one length and sample time")
     spec = spec if spec is not None else nominal_spec(rig)
-    dt = rec.dt
+    dt = recs[0].dt
     lp = linear_parts(spec, dt)
     nd, ns = lp.nd, 2 * lp.nd
     na = ns + 1
@@ -148,51 +158,58 @@ def kalman_estimate(
     K_all = _gain(Phi, None, C, Q, Rd)
     K_nop = _gain(Phi, None, C[:3], Q, Rd[:3, :3])
     f = spec.friction_law
-    Y = measurement_matrix(rec)
-    valid = rec.psd_valid
-    u = spec.motor_voltage(rec.voltage, dt)
-    n = rec.n
+    F, n = len(recs), recs[0].n
+    Y = np.stack([measurement_matrix(r) for r in recs], axis=1)  # (n, F, 4)
+    valid = np.stack([r.psd_valid for r in recs], axis=1)  # (n, F)
+    Y[..., 3] = np.where(valid, Y[..., 3], 0.0)  # a PSD out of range is not read (its gain row is 0)
+    u = np.stack([spec.motor_voltage(r.voltage, dt) for r in recs], axis=1)  # (n, F)
     # initial state: at rest, hub at the first readings (PSD if in range), beams straight
-    Z = np.zeros((3, na))  # rows: estimate, strain contribution, PSD contribution
+    Z = np.zeros((F, 3, na))  # rows: estimate, strain contribution, PSD contribution
     k0 = min(n, 20)
-    if valid[:k0].any():
-        Z[0, 0] = np.nanmean(Y[:k0, 3][valid[:k0]]) / (rig.D * spec.psd_scale)
-    else:
-        Z[0, 0] = float(np.mean(Y[:k0, 0]))
-    out = np.empty((n, 3, na))
-    innov = np.zeros(4)
-    count = np.zeros(4)
-    CaT, CnT = C.T, C[:3].T
-    KaT, KnT = K_all.T, K_nop.T
-    PhiT = Phi.T
+    for i in range(F):
+        if valid[:k0, i].any():
+            Z[i, 0, 0] = np.mean(Y[:k0, i, 3][valid[:k0, i]]) / (rig.D * spec.psd_scale)
+        else:
+            Z[i, 0, 0] = float(np.mean(Y[:k0, i, 0]))
+    out = np.empty((n, F, 3, na))
+    E0 = np.empty((n, F, 4))
+    CaT, PhiT = C.T, Phi.T
+    KaT = K_all.T
+    KnT = np.vstack([K_nop.T, np.zeros((1, na))])  # the PSD's innovation weighs nothing without it
     fc, vt = f.coulomb, f.tanh_velocity
-    tanh = math.tanh
-    Yr = np.zeros((3, 4))
+    Yr = np.zeros((F, 3, 4))
+    matmul, tanh, where = np.matmul, np.tanh, np.where
     for k in range(n):
         yk = Y[k]
-        Yr[0] = yk
-        Yr[1, 1:3] = yk[1:3]
-        if valid[k]:
-            Yr[2, 3] = yk[3]
-            E = Yr - Z @ CaT
-            Z += E @ KaT
-            innov += E[0] * E[0]
-            count += 1
+        Yr[:, 0] = yk
+        Yr[:, 1, 1:3] = yk[:, 1:3]
+        Yr[:, 2, 3] = yk[:, 3]
+        E = Yr - matmul(Z, CaT)
+        vk = valid[k]
+        if vk.all():
+            Z += matmul(E, KaT)
+        elif not vk.any():
+            Z += matmul(E, KnT)
         else:
-            E = Yr[:, :3] - Z @ CnT
-            Z += E @ KnT
-            innov[:3] += E[0] * E[0]
-            count[:3] += 1
+            Z += matmul(E, where(vk[:, None, None], KaT, KnT))
+        E0[k] = E[:, 0]
         out[k] = Z
-        tau = fc * tanh(Z[0, nd] / vt)
-        Z = Z @ PhiT
-        Z[0] += Gu * u[k] - Gt * tau
+        tau = fc * tanh(Z[:, 0, nd] / vt)
+        Z = matmul(Z, PhiT)
+        Z[:, 0] += u[k][:, None] * Gu - tau[:, None] * Gt
+    # innovations: every sample for the encoder and the gauges, the PSD's where it was read
+    seen = np.concatenate([np.ones((n, F, 3), dtype=bool), valid[:, :, None]], axis=2)
+    innov = np.where(seen, E0 * E0, 0.0).sum(axis=0)  # (F, 4)
+    count = seen.sum(axis=0)
     irms = np.sqrt(innov / np.maximum(count, 1)) / sig
-    return KalmanEstimate(
-        x=out[:, 0, :ns].copy(),
-        dx_strain=out[:, 1, :ns].copy(),
-        dx_psd=out[:, 2, :ns].copy(),
-        innovation_rms=irms,
-        spec=spec,
-        disturbance=out[:, 0, ns].copy(),
-    )
+    return [
+        KalmanEstimate(
+            x=out[:, i, 0, :ns].copy(),
+            dx_strain=out[:, i, 1, :ns].copy(),
+            dx_psd=out[:, i, 2, :ns].copy(),
+            innovation_rms=irms[i],
+            spec=spec,
+            disturbance=out[:, i, 0, ns].copy(),
+        )
+        for i in range(F)
+    ]

@@ -124,9 +124,10 @@ def predict(specs: list[ModelSpec], rec: Recording, est: KalmanEstimate, seg: Se
 
 
 def _outputs(H: np.ndarray, parts: list, nd: int) -> np.ndarray:
+    """Readings of the positions ``H`` (G, S, N, nd)."""
     CqT = np.stack([p.Cq.T for p in parts])  # (G, nd, 4)
     G, S, N = H.shape[:3]
-    return np.matmul(np.ascontiguousarray(H[..., :nd]).reshape(G, S * N, nd), CqT).reshape(G, S, N, 4)
+    return np.matmul(H.reshape(G, S * N, nd), CqT).reshape(G, S, N, 4)
 
 
 def _predict_plain(specs, rec, est, seg, dt) -> np.ndarray:
@@ -142,7 +143,7 @@ def _predict_plain(specs, rec, est, seg, dt) -> np.ndarray:
     vt = np.array([s.friction_law.tanh_velocity for s in specs])[:, None]
     U = np.stack([_windows(s.motor_voltage(rec.voltage, dt), seg.starts, N) for s in specs])  # (G, S, N)
     X = np.stack([anchor_states(s, est, seg.starts, dt) for s in specs])  # (G, S, ns)
-    H = np.empty((G, S, N, 2 * nd))
+    H = np.empty((G, S, N, nd))  # the positions: what the readings depend on
     tanh = np.tanh
     matmul = np.matmul
     for k in range(N):
@@ -150,7 +151,7 @@ def _predict_plain(specs, rec, est, seg, dt) -> np.ndarray:
         X = matmul(X, PhiT)
         X += U[:, :, k, None] * Gu
         X -= tau[:, :, None] * Gt
-        H[:, :, k] = X
+        H[:, :, k] = X[:, :, :nd]
     return _outputs(H, parts, nd)
 
 
@@ -202,32 +203,38 @@ def _predict_spring(specs, rec, est, seg, dt) -> np.ndarray:
     for g, s in enumerate(specs):
         x0 = anchor_states(s, est, seg.starts, dt)
         stuck[g], anchor[g], direction[g], X[g] = _spring_initial(s, fr[g], x0, U[g, :, 0], parts[g])
-    H = np.empty((G, S, N, 2 * nd))
-    matmul = np.matmul
+    H = np.empty((G, S, N, nd))  # the positions: what the readings depend on
+    ns = 2 * nd
+    # both phases' flows in one product: [stuck | sliding] side by side; the phase's constant torque
+    # (the spring's anchor, the sliding direction's Coulomb) changes only at an event, so it is kept
+    PhiSF = np.concatenate([PhiS, PhiF], axis=2)  # (G, ns, 2 ns)
+    GuSF = np.concatenate([GuS, GuF], axis=2)  # (G, 1, 2 ns)
+    GtS0, GtF0 = GtS[:, 0, :], GtF[:, 0, :]  # (G, ns)
+
+    def biases(anchor, direction):
+        return np.concatenate([(kp * anchor)[:, :, None] * GtS0[:, None, :],
+                               -(direction * fc)[:, :, None] * GtF0[:, None, :]], axis=2)
+
+    bias = biases(anchor, direction)
+    stuck3 = stuck[:, :, None]
+    matmul, where, absolute = np.matmul, np.where, np.abs
     for k in range(N):
-        u = U[:, :, k, None]
-        Xs = matmul(X, PhiS)
-        Xs += u * GuS
-        Xs += (kp * anchor)[:, :, None] * GtS
-        Xf = matmul(X, PhiF)
-        Xf += u * GuF
-        Xf -= (direction * fc)[:, :, None] * GtF
-        X = np.where(stuck[:, :, None], Xs, Xf)
+        Y = matmul(X, PhiSF)
+        Y += U[:, :, k, None] * GuSF
+        Y += bias
+        X = where(stuck3, Y[:, :, :ns], Y[:, :, ns:])
         th = X[:, :, 0]
         w = X[:, :, nd]
-        # break away: the spring torque exceeds the break-away torque
-        d = th - anchor
-        slip = stuck & (kp * np.abs(d) >= tau_s)
-        # stick: the sliding hub's velocity reverses
-        stick = ~stuck & (direction * w <= 0.0)
-        if slip.any():
-            direction = np.where(slip, np.sign(d), direction)
-            stuck = stuck & ~slip
-        if stick.any():
-            anchor = np.where(stick, th, anchor)
-            X[:, :, nd] = np.where(stick, 0.0, w)
-            stuck = stuck | stick
-        H[:, :, k] = X
+        slip = stuck & (kp * absolute(th - anchor) >= tau_s)  # the spring torque reaches the break-away torque
+        stick = ~stuck & (direction * w <= 0.0)  # the sliding hub's velocity reverses
+        if slip.any() or stick.any():
+            direction = where(slip, np.sign(th - anchor), direction)
+            anchor = where(stick, th, anchor)
+            X[:, :, nd] = where(stick, 0.0, w)
+            stuck = (stuck & ~slip) | stick
+            stuck3 = stuck[:, :, None]
+            bias = biases(anchor, direction)
+        H[:, :, k] = X[:, :, :nd]
     return _outputs(H, parts, nd)
 
 
