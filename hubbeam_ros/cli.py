@@ -240,8 +240,11 @@ def _cmd_resim(args: argparse.Namespace) -> int:
     from .runtime.resim import resim
     from .runtime.sim import print_progress
 
+    if args.noise_draws < 0 or args.workers < 1:
+        raise ValueError("--noise-draws must be >= 0 and --workers >= 1")
     doc = resim(args.bag, model=args.model, sets=_parse_sets(args.set), out=args.out, overwrite=args.overwrite,
-                plot=args.plot, progress=None if args.quiet else print_progress)
+                plot=args.plot, progress=None if args.quiet else print_progress, noise_draws=args.noise_draws,
+                workers=args.workers)
     if args.json:
         from pathlib import Path
 
@@ -255,6 +258,14 @@ def _cmd_resim(args: argparse.Namespace) -> int:
             print(f"{k:22s} {f(doc['recorded'][k], s, u):>12s} {f(doc['resimulated'][k], s, u):>14s}")
         d = doc["trace_rms_difference_m"]
         print(f"spot traces differ by {f(d, 1e6, ' um')} RMS over {doc['trace_compared_samples']} samples on the PSD")
+        nd = doc.get("noise_draws")
+        if nd:
+            print(f"over {nd['n']} more sensor-noise draws on the model (min / median / max; draws below the recorded run):")
+            for k, s, u in (("in_spec_at", 1, " s"), ("hold_rms_m", 1e6, " um"), ("hold_max_m", 1e6, " um")):
+                e = nd[k]
+                never = f", {e['never']} never" if e["never"] else ""
+                below = "" if e["below_recorded"] is None else f"; {e['below_recorded']} of {nd['n']} below the recorded"
+                print(f"  {k:20s} {f(e['min'], s, u)} / {f(e['median'], s, u)} / {f(e['max'], s, u)}{never}{below}")
         print(f"bag {doc['out']}" + (f"; plot {args.plot}" if args.plot else ""))
     return 0
 
@@ -396,6 +407,9 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
     rs.add_argument("--plot", default=None, metavar="PNG", help="plot the recorded and re-simulated spot")
     rs.add_argument("--json", default=None, metavar="FILE", help="write the comparison as JSON")
+    rs.add_argument("--noise-draws", type=int, default=0, metavar="N",
+                    help="re-simulate N more times with other sensor-noise seeds: each score's spread on the model")
+    rs.add_argument("--workers", type=int, default=1, metavar="N", help="processes for the noise draws (default 1)")
     rs.add_argument("--quiet", action="store_true")
     rs.set_defaults(func=_cmd_resim)
 

@@ -111,3 +111,23 @@ def test_an_operators_point_and_stop_calls_are_found_in_the_bag_and_made_again(t
     assert [c["t"] for c in found] == pytest.approx([0.5, 9.0, 13.0], abs=1e-3)
     assert doc["start"]["start"].startswith("point(0)")
     assert doc["trace_compared_samples"] > 9000 and doc["trace_rms_difference_m"] == 0.0
+
+
+def test_noise_draws_give_the_spread_of_each_score_on_the_model(recorded, tmp_path):
+    """``--noise-draws 2``: two more re-simulations with the sensor drivers seeded 1 and 2. The bag's own
+    run is the nominal model's with seed 0, so the draws are that same rig read with other noise: each
+    must reach the bound and stay in it to the end, their readings must differ (the seeds act), and the
+    summary must count the draws below the recorded run from their values."""
+    doc = resim(recorded, sets=None, out=tmp_path / "re", noise_draws=2, workers=2)
+    nd = doc["noise_draws"]
+    print("\n", {k: nd[k]["values"] for k in ("in_spec_at", "hold_rms_m")}, doc["recorded"])
+    assert nd["n"] == 2 and nd["seeds"] == [1, 2]
+    for k in ("in_spec_at", "hold_rms_m", "hold_max_m"):
+        vals = nd[k]["values"]
+        assert all(v is not None for v in vals) and nd[k]["never"] == 0
+        assert nd[k]["below_recorded"] == sum(v < doc["recorded"][k] for v in vals)
+    rms = nd["hold_rms_m"]["values"] + [doc["recorded"]["hold_rms_m"]]
+    assert len(set(rms)) == 3  # three noise draws, three different holds
+    r = subprocess.run([sys.executable, "-m", "hubbeam_ros.cli", "resim", str(recorded), "--out", str(tmp_path / "cli"),
+                        "--noise-draws", "-1"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--noise-draws must be >= 0" in r.stderr

@@ -147,10 +147,51 @@ def _psd_score(bag: Any, rig: Any, target_x: float) -> dict[str, Any]:
             "captured_at": float(t[np.flatnonzero(np.isfinite(x))[0]]) if np.isfinite(x).any() else None}
 
 
+def _noise_draw(job: tuple) -> dict[str, Any]:
+    """One re-simulation with the sensor drivers seeded ``seed`` (a process pool's job): its PSD scores."""
+    import tempfile
+
+    from ..nodes import messages as M
+    from ..rig import load_rig
+    from .bag import read_bag
+    from .sim import DRIVERS, run_sim
+
+    ov, duration, angle, calls, target_x, seed = job
+    ov = {k: dict(v) for k, v in ov.items()}
+    for d in DRIVERS:
+        ov.setdefault(d, {})["seed"] = int(seed)
+    sim_calls = [(t, "supervisor", srv, M.point_request(x) if srv == "point" else M.trigger_request())
+                 for t, srv, x in calls]
+    with tempfile.TemporaryDirectory(prefix="hubbeam_resim_draw_") as tmp:
+        run_sim(seed=0, duration=duration, initial_angle=angle, out=Path(tmp) / "bag", node_overrides=ov,
+                calls=sim_calls)
+        sc = _psd_score(read_bag(Path(tmp) / "bag", topics=["psd"]), load_rig(), target_x)
+    return {"seed": int(seed), **{k: sc[k] for k in ("captured_at", "in_spec_at", "hold_rms_m", "hold_max_m")}}
+
+
+def _spread(draws: list[dict[str, Any]], recorded: dict[str, Any]) -> dict[str, Any]:
+    """Each score's range and median over the noise draws, and how many draws came out below the
+    recorded run's (a run that never reached the bound counts as later than any that did)."""
+    out: dict[str, Any] = {"n": len(draws), "seeds": [d["seed"] for d in draws]}
+    for k in ("in_spec_at", "hold_rms_m", "hold_max_m"):
+        vals = [d[k] for d in draws]
+        got = sorted(v for v in vals if v is not None)
+        r = recorded.get(k)
+        out[k] = {"values": vals, "never": sum(v is None for v in vals),
+                  "min": got[0] if got else None, "median": float(np.median(got)) if got else None,
+                  "max": got[-1] if got else None,
+                  "below_recorded": None if r is None else sum(1 for v in got if v < r)}
+    return out
+
+
 def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mapping[str, Mapping[str, Any]] | None = None,
           out: str | Path | None = None, overwrite: bool = False, plot: str | Path | None = None,
-          progress: Any = None) -> dict[str, Any]:
-    """Re-simulate the run in ``bag_path``; returns the recorded and re-simulated figures side by side."""
+          progress: Any = None, noise_draws: int = 0, workers: int = 1) -> dict[str, Any]:
+    """Re-simulate the run in ``bag_path``; returns the recorded and re-simulated figures side by side.
+
+    ``noise_draws``: as many more re-simulations, the sensor drivers seeded 1, 2, ... (the bag's own
+    noise is one draw no model can repeat): ``noise_draws`` in the result gives each score's range
+    over them and where the recorded run falls in it (``workers`` processes run them)."""
     from ..rig import load_rig
     from .bag import read_bag
     from .sim import run_sim
@@ -202,6 +243,20 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
         ov.setdefault(node, {}).update(vals)
     res = run_sim(seed=0, duration=st["duration"], initial_angle=st["initial_angle"], out=out, overwrite=overwrite,
                   node_overrides=ov, progress=progress, calls=sim_calls)
+    draws: list[dict[str, Any]] = []
+    if noise_draws > 0:
+        jobs = [(ov, st["duration"], st["initial_angle"], calls, st["target_x"], k) for k in range(1, noise_draws + 1)]
+        if workers > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=workers) as ex:
+                for d in ex.map(_noise_draw, jobs):
+                    draws.append(d)
+                    _draw_progress(progress, d, noise_draws)
+        else:
+            for j in jobs:
+                draws.append(_noise_draw(j))
+                _draw_progress(progress, draws[-1], noise_draws)
     if rig_file:
         Path(rig_file).unlink(missing_ok=True)
     new = read_bag(out, topics=["psd"])
@@ -221,9 +276,21 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
            "operator_calls": [{"t": round(t, 4), "service": srv, "target_x": x} for t, srv, x in calls],
            "sensor_noise_lsb": {"from_bag": noise,
                                 "datasheet": ds, "used": {k: (found.get(f"sensors.{k}", ds[k])) for k in ds}}}
+    if draws:
+        doc["noise_draws"] = _spread(draws, doc["recorded"])
     if plot:
         _plot(plot, ta, a["x"], tb, b["x"], rig, doc)
     return doc
+
+
+def _draw_progress(progress: Any, d: dict[str, Any], n: int) -> None:
+    if progress is None:
+        return
+    import sys
+
+    t = d["in_spec_at"]
+    print(f"hubbeam resim: noise draw {d['seed']}/{n}: in 50 um from "
+          f"{'never' if t is None else f'{t:.3f} s'}", file=sys.stderr)
 
 
 def _plot(path: str | Path, ta, xa, tb, xb, rig, doc) -> None:
