@@ -8,7 +8,8 @@ Usage (from the repository root)::
 1. ``hubbeam sim`` on the stand-in (friction drawn by ``--seed``), from ``--angle``, 30 s: the "recorded"
    run; a second run (seed + 1, the opposite side, -0.8 x the angle) as validation;
 2. ``hubbeam diagnose`` on them, ``--save-model``;
-3. ``hubbeam resim`` of the recorded run on that model with ``--noise-draws N``: the model's spread;
+3. ``hubbeam resim`` of the recorded run on that model with ``--noise-draws N`` (and ``--structure``):
+   the model's spread;
 4. the stand-in itself (the same rig: the same seed's friction, the same start) with the sensor drivers
    seeded 1..N: the rig's own spread under sensor noise alone.
 
@@ -60,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--draws", type=int, default=6)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--structure", choices=("converged", "fitted"), default="converged",
+                    help="the model's beams in the re-simulation (hubbeam resim --structure)")
     a = ap.parse_args(argv)
     from hubbeam_ros.cli import main as cli
     from hubbeam_ros.runtime.resim import resim
@@ -79,12 +82,14 @@ def main(argv: list[str] | None = None) -> int:
 
         m = yaml.safe_load((t / "model.yaml").read_text())
         print(f"diagnosed: {m['effect']} {m['params']}", file=sys.stderr)
-        doc = resim(t / "rec", model=t / "model.yaml", out=t / "re", noise_draws=a.draws, workers=a.workers)
+        doc = resim(t / "rec", model=t / "model.yaml", out=t / "re", noise_draws=a.draws, workers=a.workers,
+                    structure=a.structure)
         with ProcessPoolExecutor(max_workers=a.workers) as ex:
             rig_draws = list(ex.map(standin_draw, [(a.seed, a.angle, a.duration, k) for k in range(1, a.draws + 1)]))
     nd = doc["noise_draws"]
     rec = doc["recorded"]
-    print(f"stand-in seed {a.seed} from {a.angle:+.2f} rad, {a.duration:.0f} s; diagnosed {m['effect']}; "
+    print(f"stand-in seed {a.seed} from {a.angle:+.2f} rad, {a.duration:.0f} s; diagnosed {m['effect']}, "
+          f"re-simulated on the {a.structure} beams; "
           f"{a.draws} sensor-noise draws each (PSD readings; min / median / max)")
     print("| run | in 50 um from | hold RMS, last 5 s | hold max, last 5 s |")
     print("| --- | --- | --- | --- |")

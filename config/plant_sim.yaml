@@ -4,6 +4,7 @@
   ros__parameters:
     plant: "hubbeam_ros.rig.standin:make_standin"   # MODULE:FACTORY, FACTORY(rig: dict, seed: int)
     model_file: ""         # a hubbeam diagnose --save-model file: simulate that model instead (hubbeam resim)
+    model_structure: "fitted"  # model_file's beams: "fitted" (its 2 modes) or "converged" (8 modes, exact line of sight)
     seed: 0                # hubbeam sim --seed overrides it
     initial_angle: 0.3     # rad; hubbeam sim --initial-angle overrides it
     lockstep: false        # true: publish /clock and wait for each sample's command (use_sim_time graph)

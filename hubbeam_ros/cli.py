@@ -244,14 +244,14 @@ def _cmd_resim(args: argparse.Namespace) -> int:
         raise ValueError("--noise-draws must be >= 0 and --workers >= 1")
     doc = resim(args.bag, model=args.model, sets=_parse_sets(args.set), out=args.out, overwrite=args.overwrite,
                 plot=args.plot, progress=None if args.quiet else print_progress, noise_draws=args.noise_draws,
-                workers=args.workers)
+                workers=args.workers, structure=args.structure)
     if args.json:
         from pathlib import Path
 
         Path(args.json).write_text(json.dumps(doc, indent=2))
     if not args.quiet:
         f = lambda v, s=1.0, u="": "never" if v is None else f"{v * s:.3f}{u}"  # noqa: E731
-        print(f"resim of {args.bag} on the {doc['model']} model (start {doc['start']['initial_angle']:+.4f} rad, "
+        print(f"resim of {args.bag} on the {doc['model']} model, {doc['structure']} beams (start {doc['start']['initial_angle']:+.4f} rad, "
               f"{doc['start']['duration']:.1f} s)")
         print(f"{'':22s} {'recorded':>12s} {'re-simulated':>14s}   (PSD readings)")
         for k, s, u in (("captured_at", 1, " s"), ("in_spec_at", 1, " s"), ("hold_rms_m", 1e6, " um"), ("hold_max_m", 1e6, " um")):
@@ -407,6 +407,9 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--overwrite", action="store_true", help="replace an existing bag at --out")
     rs.add_argument("--plot", default=None, metavar="PNG", help="plot the recorded and re-simulated spot")
     rs.add_argument("--json", default=None, metavar="FILE", help="write the comparison as JSON")
+    rs.add_argument("--structure", choices=("converged", "fitted"), default="converged",
+                    help="the model's beams: converged (default: 8 modes, exact line of sight, the datasheet's rig) "
+                    "or fitted (the 2 modes the effect was fitted on)")
     rs.add_argument("--noise-draws", type=int, default=0, metavar="N",
                     help="re-simulate N more times with other sensor-noise seeds: each score's spread on the model")
     rs.add_argument("--workers", type=int, default=1, metavar="N", help="processes for the noise draws (default 1)")

@@ -32,7 +32,7 @@ def recorded(tmp_path_factory):
 
 
 def test_unchanged_parameters_on_the_recorded_model_repeat_the_run(recorded, tmp_path):
-    doc = resim(recorded, out=tmp_path / "re")
+    doc = resim(recorded, out=tmp_path / "re", structure="fitted")
     assert doc["start"]["initial_angle"] == 0.25 and doc["start"]["angle_from"] == "plant/truth"
     assert doc["start"]["duration"] == pytest.approx(12.0)
     assert doc["trace_compared_samples"] > 9000 and doc["trace_rms_difference_m"] == 0.0
@@ -61,7 +61,15 @@ def test_the_diagnosed_model_file_becomes_the_plant(tmp_path):
         "n_modes": 2}))
     p = model_plant(f)
     assert isinstance(p.friction, SpringStiction) and p.friction.k_p == 5000.0 and p.friction.breakaway == 0.06
-    assert p.effects["motor_gain"] == 1.1 and p.model.n_modes == 2
+    assert p.effects["motor_gain"] == 1.1 and p.model.n_modes == 2 and p.geometry == "first_order"
+    # the same effect on the datasheet's rig converged (resim's default): the floor's modes, exact geometry
+    from hubbeam_ros.gap.floor import FLOOR_MODES
+
+    c = model_plant(f, structure="converged")
+    assert c.model.n_modes == FLOOR_MODES and c.geometry == "exact"
+    assert c.friction.k_p == 5000.0 and c.effects["motor_gain"] == 1.1
+    with pytest.raises(ValueError, match="converged"):
+        model_plant(f, structure="5 modes")
 
 
 def test_resim_errors_name_what_is_wrong_and_exit_2(recorded, tmp_path):
@@ -90,7 +98,7 @@ def test_the_sensor_noise_is_estimated_from_the_bag(recorded, tmp_path):
     est = bag_noise(read_bag(noisy, topics=["strain", "psd"]), RIG)
     assert est["strain_noise_lsb"] == pytest.approx(1.5, rel=0.05)
     assert est["psd_noise_lsb"] == pytest.approx(3.0, rel=0.05)
-    doc = resim(noisy, out=tmp_path / "re")
+    doc = resim(noisy, out=tmp_path / "re", structure="fitted")
     assert doc["sensor_noise_lsb"]["used"] == {k: round(est[k], 4) for k in est}
 
 
@@ -105,7 +113,7 @@ def test_an_operators_point_and_stop_calls_are_found_in_the_bag_and_made_again(t
              (13.0, "supervisor", "stop", M.trigger_request())]
     run_sim(seed=0, duration=14.0, initial_angle=0.25, plant="hubbeam_ros.gap.model_file:nominal_plant", out=rec,
             node_overrides={"supervisor": {"autostart": False}}, calls=calls)
-    doc = resim(rec, out=tmp_path / "re")
+    doc = resim(rec, out=tmp_path / "re", structure="fitted")
     found = doc["operator_calls"]
     assert [(c["service"], c["target_x"]) for c in found] == [("point", 0.0), ("point", 1e-3), ("stop", None)]
     assert [c["t"] for c in found] == pytest.approx([0.5, 9.0, 13.0], abs=1e-3)
@@ -118,7 +126,7 @@ def test_noise_draws_give_the_spread_of_each_score_on_the_model(recorded, tmp_pa
     run is the nominal model's with seed 0, so the draws are that same rig read with other noise: each
     must reach the bound and stay in it to the end, their readings must differ (the seeds act), and the
     summary must count the draws below the recorded run from their values."""
-    doc = resim(recorded, sets=None, out=tmp_path / "re", noise_draws=2, workers=2)
+    doc = resim(recorded, sets=None, out=tmp_path / "re", noise_draws=2, workers=2, structure="fitted")
     nd = doc["noise_draws"]
     print("\n", {k: nd[k]["values"] for k in ("in_spec_at", "hold_rms_m")}, doc["recorded"])
     assert nd["n"] == 2 and nd["seeds"] == [1, 2]

@@ -33,7 +33,8 @@ from ..rig.friction import NominalFriction, SpringStiction
 from ..rig.params import Rig, load_rig
 from .model import ModelSpec, nominal_spec
 
-__all__ = ["save_model", "load_model", "model_document", "model_plant", "nominal_plant", "FORMAT"]
+__all__ = ["save_model", "load_model", "model_document", "model_plant", "nominal_plant", "nominal_converged_plant",
+           "STRUCTURES", "FORMAT"]
 
 FORMAT = "hubbeam-model/1"
 
@@ -87,23 +88,45 @@ def load_model(path: str | Path, rig: Rig | None = None) -> ModelSpec:
     )
 
 
-def model_plant(path: str | Path, rig: Rig | None = None):
-    """A plant (:class:`~hubbeam_ros.rig.plant.HubBeamPlant`) that simulates a ``--save-model`` file:
-    its rig overrides, friction law, effects and modes, first-order line of sight (the model the
-    diagnosis fitted, not the stand-in). ``hubbeam resim`` and plant_sim's ``model_file`` use it."""
-    from ..rig.plant import HubBeamPlant
+#: The beam structures a model file can be simulated on: ``fitted``, the one the diagnosis fitted the
+#: effect on (the file's ``n_modes``, first-order line of sight); ``converged``, the datasheet's rig
+#: converged (the floor's :data:`~hubbeam_ros.gap.floor.FLOOR_MODES` modes per beam, exact line of sight),
+#: which the diagnosis takes for the rig up to its floor.
+STRUCTURES = ("fitted", "converged")
 
+
+def model_plant(path: str | Path, rig: Rig | None = None, structure: str = "fitted"):
+    """A plant (:class:`~hubbeam_ros.rig.plant.HubBeamPlant`) that simulates a ``--save-model`` file:
+    its rig overrides, friction law and effects on the beam ``structure`` (:data:`STRUCTURES`; the model
+    the diagnosis found, not the stand-in). ``hubbeam resim`` and plant_sim's ``model_file`` use it."""
     doc = yaml.safe_load(Path(path).read_text())
     spec = load_model(path, rig)
     effects = {k: float(v) for k, v in (doc.get("effects") or {}).items()}
-    return HubBeamPlant(spec.rig, n_modes=spec.n_modes, friction=spec.friction_law, geometry="first_order",
-                        effects=effects)
+    return _plant(spec.rig, spec.n_modes, spec.friction_law, effects, structure)
+
+
+def _plant(rig: Rig, n_modes: int, friction, effects: dict, structure: str):
+    from ..rig.plant import HubBeamPlant
+    from .floor import FLOOR_MODES
+    from .model import hub_beam_model
+
+    if structure == "fitted":
+        return HubBeamPlant(rig, n_modes=n_modes, friction=friction, geometry="first_order", effects=effects)
+    if structure == "converged":
+        return HubBeamPlant(rig, model=hub_beam_model(rig, FLOOR_MODES), friction=friction, geometry="exact",
+                            effects=effects)
+    raise ValueError(f"model structure {structure!r} is none of {', '.join(STRUCTURES)}")
 
 
 def nominal_plant(rig, seed: int = 0):
     """Plant factory (``FACTORY(rig: dict, seed)``) of the nominal model: 2 modes per beam, the
     datasheet's sliding friction law, first-order line of sight (what the controllers are designed on)."""
-    from ..rig.plant import HubBeamPlant
-
     r = rig if isinstance(rig, Rig) else load_rig(rig)
-    return HubBeamPlant(r, n_modes=2, geometry="first_order")
+    return _plant(r, 2, None, {}, "fitted")
+
+
+def nominal_converged_plant(rig, seed: int = 0):
+    """Plant factory of the datasheet's rig converged: the nominal friction law on the ``converged``
+    structure (:data:`STRUCTURES`)."""
+    r = rig if isinstance(rig, Rig) else load_rig(rig)
+    return _plant(r, 2, None, {}, "converged")

@@ -53,6 +53,8 @@ PARAMS = (
     ParamSpec("plant", "str", "plant factory MODULE:FACTORY, called as FACTORY(rig: dict, seed: int)", read_only=True),
     ParamSpec("model_file", "str", "a hubbeam-model/1 file (hubbeam diagnose --save-model): simulate that model "
               "instead of the plant factory; empty: the factory", read_only=True),
+    ParamSpec("model_structure", "str", "model_file's beam structure: 'fitted' (the file's modes, first-order line "
+              "of sight) or 'converged' (the datasheet's rig converged: 8 modes, exact line of sight)", read_only=True),
     ParamSpec("seed", "int", "seed passed to the plant factory", low=0, read_only=True),
     ParamSpec("initial_angle", "float", "hub angle at start, beams straight, at rest", low=-3.2, high=3.2, read_only=True, unit="rad"),
     ParamSpec("lockstep", "bool", "be the clock (/clock) and wait for each sample's command (simulation across processes)", read_only=True),
@@ -102,7 +104,12 @@ class PlantSim(NodeComponent):
         if self.params["model_file"]:
             from ..gap.model_file import model_plant
 
-            self.plant = model_plant(self.params["model_file"], self.rig)
+            from ..gap.model_file import STRUCTURES
+
+            if self.params["model_structure"] not in STRUCTURES:
+                raise ParameterError(f"plant_sim: model_structure {self.params['model_structure']!r} is none of "
+                                     f"{', '.join(STRUCTURES)}")
+            self.plant = model_plant(self.params["model_file"], self.rig, self.params["model_structure"])
         else:
             factory = load_factory(self.params["plant"], "plant")
             self.plant = factory(self.rig.to_dict(), int(self.params["seed"]))

@@ -186,12 +186,21 @@ def _spread(draws: list[dict[str, Any]], recorded: dict[str, Any]) -> dict[str, 
 
 def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mapping[str, Mapping[str, Any]] | None = None,
           out: str | Path | None = None, overwrite: bool = False, plot: str | Path | None = None,
-          progress: Any = None, noise_draws: int = 0, workers: int = 1) -> dict[str, Any]:
+          progress: Any = None, noise_draws: int = 0, workers: int = 1, structure: str = "converged") -> dict[str, Any]:
     """Re-simulate the run in ``bag_path``; returns the recorded and re-simulated figures side by side.
 
     ``noise_draws``: as many more re-simulations, the sensor drivers seeded 1, 2, ... (the bag's own
     noise is one draw no model can repeat): ``noise_draws`` in the result gives each score's range
-    over them and where the recorded run falls in it (``workers`` processes run them)."""
+    over them and where the recorded run falls in it (``workers`` processes run them).
+
+    ``structure``: the beams the model is simulated on (:data:`hubbeam_ros.gap.model_file.STRUCTURES`):
+    ``converged`` (default; the datasheet's rig converged, 8 modes, exact line of sight: what the
+    diagnosis takes for the rig up to its floor) or ``fitted`` (the two modes and first-order line of
+    sight the effect was fitted on, the controllers' design model)."""
+    from ..gap.model_file import STRUCTURES
+
+    if structure not in STRUCTURES:
+        raise ResimError(f"--structure {structure!r}: one of {', '.join(STRUCTURES)}")
     from ..rig import load_rig
     from .bag import read_bag
     from .sim import run_sim
@@ -209,9 +218,11 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
                          "an operator's point call; it cannot be re-simulated")
     if model is not None and not Path(model).is_file():
         raise ResimError(f"--model {model}: no such file (write one with hubbeam diagnose BAG --save-model FILE)")
-    ov: dict[str, dict[str, Any]] = {"plant_sim": {"model_file": str(Path(model).resolve()) if model else ""}}
+    ov: dict[str, dict[str, Any]] = {"plant_sim": {"model_file": str(Path(model).resolve()) if model else "",
+                                                   "model_structure": structure}}
     if not model:
-        ov["plant_sim"]["plant"] = "hubbeam_ros.gap.model_file:nominal_plant"
+        ov["plant_sim"]["plant"] = ("hubbeam_ros.gap.model_file:nominal_plant" if structure == "fitted"
+                                    else "hubbeam_ros.gap.model_file:nominal_converged_plant")
     rig = load_rig()
     # the sensor noise the bag shows, not the datasheet's: the drivers read a rig file with it
     noise = bag_noise(rec, rig)
@@ -268,7 +279,7 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
     both = np.isfinite(a["x"]) & np.isfinite(xb)
     diff = float(np.sqrt(np.mean((a["x"][both] - xb[both]) ** 2))) if both.any() else None
     keys = ("captured_at", "in_spec_at", "hold_rms_m", "hold_max_m")
-    doc = {"bag": str(bag_path), "model": str(model) if model else "nominal", "start": st,
+    doc = {"bag": str(bag_path), "model": str(model) if model else "nominal", "structure": structure, "start": st,
            "recorded": {k: a[k] for k in keys}, "resimulated": {k: b[k] for k in keys},
            "resimulated_true_spot": {k: res.summary.get(k) for k in keys + ("final_phase",)},
            "trace_rms_difference_m": diff, "trace_compared_samples": int(both.sum()), "out": str(out),
