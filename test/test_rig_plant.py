@@ -223,3 +223,31 @@ def test_a_period_cut_into_two_uneven_steps_follows_the_same_physics(standin):
     print(f"\n{standin}: hub angle within {err[0]:.1e}, strain within {err[1]:.1e} of their ranges")
     assert span[0] > 0.01 and span[1] > 0  # the pulse slid the hub (it did not stay stuck)
     assert err[0] < 5e-4 and err[1] < 1e-3  # measured: LuGre 2.0e-6 / 9.3e-6, spring 6e-9 / 3e-8, nominal 8.5e-5 / 1.6e-4
+
+
+def test_a_plant_stepped_at_another_fixed_rate_forms_its_matrices_once(monkeypatch):
+    """A fixed 0.5 ms step (not the period) repeats: after its first few steps by the modal flow it is
+    stepped by cached matrices, as the period is; the run is the same either way (the flow and the
+    matrices agree to rounding: the hub angle after 2 s within 1e-12 of its range of a flow-only run)."""
+    from hubbeam_ros.rig.model import StepMatrices
+
+    calls = [0]
+    real = StepMatrices.flow
+
+    def counting(self, h, x, u):
+        calls[0] += 1
+        return real(self, h, x, u)
+
+    a, b = _plant_of("nominal"), _plant_of("nominal")
+    for p in (a, b):
+        p.reset(0.0)
+    monkeypatch.setattr(StepMatrices, "flow", counting)
+    for k in range(4000):
+        a.advance(2.0 if k < 400 else 0.0, 5e-4)
+    assert calls[0] <= 2, calls[0]
+    monkeypatch.setattr(b, "_mats", lambda *args: None)  # never cached: every step by the flow
+    for k in range(4000):
+        b.advance(2.0 if k < 400 else 0.0, 5e-4)
+    assert calls[0] > 3000
+    ta, tb = a.outputs()["hub_angle"], b.outputs()["hub_angle"]
+    assert abs(ta - tb) <= 1e-12 * max(abs(ta), 1e-3), (ta, tb)

@@ -113,6 +113,7 @@ class HubBeamPlant:
         self._tilt_scale = 1.0 / math.cos(self.effects["psd_tilt"])
         self._lin_slide = m.linear("free", viscous=0.0)  # friction law adds its own viscous part
         self._cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._lengths: dict[tuple, int] = {}  # step lengths met by _flow outside the cache, and how often
         self._steppers: dict[str, StepMatrices] = {}
         if isinstance(self.friction, SpringStiction):
             f = self.friction
@@ -249,9 +250,16 @@ class HubBeamPlant:
         """The linear phase's exact flow over ``h`` from ``x`` under the held input ``u``: the period's
         (or any cached length's) matrices, else :meth:`StepMatrices.flow`, whose cost does not depend on
         ``h`` (a timer's jitter forms no matrix)."""
-        m = self._cache.get((key, round(h, 12)))
-        if m is None and abs(h - self.rig.dt) < 1e-12:
-            m = self._mats(key, lin, h)
+        k = (key, round(h, 12))
+        m = self._cache.get(k)
+        if m is None:
+            # the period, or a length that keeps coming back (a plant stepped at another fixed rate):
+            # its matrices, once; a timer's jittered lengths seldom repeat and take the flow
+            seen = self._lengths[k] = self._lengths.get(k, 0) + 1
+            if len(self._lengths) > 4096:
+                self._lengths.clear()
+            if seen >= 3 or abs(h - self.rig.dt) < 1e-12:
+                m = self._mats(key, lin, h)
         if m is not None:
             return m[0] @ x + m[1] @ u
         return self._stepper(key, lin).flow(h, x, u)
