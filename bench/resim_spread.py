@@ -27,24 +27,6 @@ import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-DRIVERS = ("encoder_driver", "strain_driver", "psd_driver")
-
-
-def standin_draw(job: tuple) -> dict:
-    from hubbeam_ros.runtime.sim import run_sim
-
-    seed, angle, duration, k = job
-    with tempfile.TemporaryDirectory() as tmp:
-        r = run_sim(seed=seed, duration=duration, initial_angle=angle, out=Path(tmp) / "bag",
-                    node_overrides={d: {"seed": k} for d in DRIVERS})
-        from hubbeam_ros.rig import load_rig
-        from hubbeam_ros.runtime.bag import read_bag
-        from hubbeam_ros.runtime.resim import _psd_score
-
-        sc = _psd_score(read_bag(Path(tmp) / "bag", topics=["psd"]), load_rig(), 0.0)
-    return {"seed": k, "in_spec_at": sc["in_spec_at"], "hold_rms_m": sc["hold_rms_m"], "hold_max_m": sc["hold_max_m"]}
-
-
 def _fmt(vals, scale=1.0, unit=""):
     got = sorted(v for v in vals if v is not None)
     never = len(vals) - len(got)
@@ -65,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="the model's beams in the re-simulation (hubbeam resim --structure)")
     a = ap.parse_args(argv)
     from hubbeam_ros.cli import main as cli
-    from hubbeam_ros.runtime.resim import resim
+    from hubbeam_ros.runtime.resim import noise_draw, resim
 
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
@@ -85,7 +67,9 @@ def main(argv: list[str] | None = None) -> int:
         doc = resim(t / "rec", model=t / "model.yaml", out=t / "re", noise_draws=a.draws, workers=a.workers,
                     structure=a.structure)
         with ProcessPoolExecutor(max_workers=a.workers) as ex:
-            rig_draws = list(ex.map(standin_draw, [(a.seed, a.angle, a.duration, k) for k in range(1, a.draws + 1)]))
+            # the stand-in itself, its friction drawn by --seed, its drivers seeded 1..N
+            rig_draws = list(ex.map(noise_draw, [({"plant_sim": {"seed": a.seed}}, a.duration, a.angle, [], 0.0, k)
+                                                 for k in range(1, a.draws + 1)]))
     nd = doc["noise_draws"]
     rec = doc["recorded"]
     print(f"stand-in seed {a.seed} from {a.angle:+.2f} rad, {a.duration:.0f} s; diagnosed {m['effect']}, "

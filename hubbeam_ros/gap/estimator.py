@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
-
 import numpy as np
 
 from ..rig.params import Rig

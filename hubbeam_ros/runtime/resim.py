@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import HubbeamError
 
-__all__ = ["resim", "ResimError", "bag_start", "bag_noise", "bag_calls", "noise_lsb"]
+__all__ = ["resim", "ResimError", "bag_start", "bag_noise", "bag_calls", "noise_lsb", "noise_draw"]
 
 
 class ResimError(HubbeamError):
@@ -147,8 +147,11 @@ def _psd_score(bag: Any, rig: Any, target_x: float) -> dict[str, Any]:
             "captured_at": float(t[np.flatnonzero(np.isfinite(x))[0]]) if np.isfinite(x).any() else None}
 
 
-def _noise_draw(job: tuple) -> dict[str, Any]:
-    """One re-simulation with the sensor drivers seeded ``seed`` (a process pool's job): its PSD scores."""
+def noise_draw(job: tuple) -> dict[str, Any]:
+    """One run of the graph with the sensor drivers seeded ``seed`` (a process pool's job): its PSD scores.
+
+    ``job``: ``(node overrides, duration, initial angle, operator calls (t, service, target_x), target_x,
+    seed)``; the run itself has seed 0 unless the overrides give plant_sim another."""
     import tempfile
 
     from ..nodes import messages as M
@@ -261,12 +264,12 @@ def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mappin
             from concurrent.futures import ProcessPoolExecutor
 
             with ProcessPoolExecutor(max_workers=workers) as ex:
-                for d in ex.map(_noise_draw, jobs):
+                for d in ex.map(noise_draw, jobs):
                     draws.append(d)
                     _draw_progress(progress, d, noise_draws)
         else:
             for j in jobs:
-                draws.append(_noise_draw(j))
+                draws.append(noise_draw(j))
                 _draw_progress(progress, draws[-1], noise_draws)
     if rig_file:
         Path(rig_file).unlink(missing_ok=True)
