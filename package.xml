@@ -38,6 +38,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
+  <!-- python3-threadpoolctl (an Ubuntu package) has no rosdep key: the apt line of the README
+       installs it; hubbeam_ros/blas.py runs without it, multi-threaded, with a warning. -->
   <!-- Pip-only libraries: these rosdep keys exist in rosdistro's
        rosdep/python.yaml (pip installers). `mcap` (the Python MCAP library)
        has no rosdep key; it comes from the venv (requirements-ros.txt), see

@@ -70,6 +70,7 @@ PY_LIBS = {
     "mcap": ("mcap", None),
     "psutil": ("psutil", "python3-psutil"),
     "distributed": ("distributed", None),
+    "threadpoolctl": ("threadpoolctl", None),  # no rosdep key; Ubuntu: python3-threadpoolctl (README apt line)
 }
 #: Modules the code may import as fallbacks without declaring them: each
 #: arrives with a declared dependency (or the interpreter).
@@ -79,7 +80,7 @@ PROVIDED_BY = {
     "zstandard": "mcap",
 }
 #: Libraries Ubuntu 24.04 packages; the rest are pip-only on the bench.
-APT_LIBS = {"numpy", "scipy", "yaml", "matplotlib", "psutil"}
+APT_LIBS = {"numpy", "scipy", "yaml", "matplotlib", "psutil", "threadpoolctl"}
 
 
 # ---- helpers -----------------------------------------------------------------

@@ -31,6 +31,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..blas import single_blas_thread
 from ..rig.params import Rig, load_rig
 from ..rig.sensors import SENSOR_SEED_TAGS, Encoder, Psd, StrainGauges, sensor_rng
 from .coarse import CoarseController
@@ -190,6 +191,7 @@ class RunResult:
         return getattr(self, key)
 
 
+@single_blas_thread
 def run_closed_loop(
     plant: Any,
     rig: Rig | Mapping[str, Any] | None,

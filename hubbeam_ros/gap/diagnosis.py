@@ -44,6 +44,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..blas import single_blas_thread
 from ..rig.params import Rig, load_rig
 from .candidates import EFFECTS, Candidate, candidates
 from .errors import TooShortError
@@ -603,6 +604,7 @@ class Diagnosis:
         return self.doc
 
 
+@single_blas_thread
 def diagnose(
     fit: Recording,
     validate: Sequence[Recording] = (),

@@ -50,6 +50,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..blas import single_blas_thread
 from ..rig.params import Rig
 from .estimator import channel_sigmas
 from .recording import MAX_HOLE, Recording
@@ -368,6 +369,7 @@ def _dominant_period(u: np.ndarray, dt: float) -> float | None:
     return None if i == 0 else len(u) * dt / i
 
 
+@single_blas_thread
 def identify_bags(paths: Sequence[str | Path], rig: Rig, keep_points: bool = True) -> dict:
     """Read the bags, pin the PSD scale over the rest points of all of them, then the presliding stiffness
     from each bag's probe (with that scale)."""

@@ -24,6 +24,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..blas import single_blas_thread
 from ..nodes.base import REPLAYED
 from ..nodes.graph import GRAPH, component_class
 from .embedded import EmbeddedRuntime, GraphError
@@ -46,6 +47,7 @@ def _voltage(msg: Any) -> float | None:
     return float(v) if v is not None else None
 
 
+@single_blas_thread
 def replay(bag: str | Path, node: str, overrides: Mapping[str, Any] | None = None, *, namespace: str | None = None,
            out: str | Path | None = None, overwrite: bool = False) -> ReplayResult:
     """Replay ``bag``'s recorded inputs of ``node`` through a new instance with ``overrides``."""

@@ -27,6 +27,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..blas import single_blas_thread
 from ..errors import HubbeamError
 
 __all__ = ["resim", "ResimError", "bag_start", "bag_noise", "bag_calls", "noise_lsb", "noise_draw"]
@@ -187,6 +188,7 @@ def _spread(draws: list[dict[str, Any]], recorded: dict[str, Any]) -> dict[str, 
     return out
 
 
+@single_blas_thread
 def resim(bag_path: str | Path, *, model: str | Path | None = None, sets: Mapping[str, Mapping[str, Any]] | None = None,
           out: str | Path | None = None, overwrite: bool = False, plot: str | Path | None = None,
           progress: Any = None, noise_draws: int = 0, workers: int = 1, structure: str = "converged") -> dict[str, Any]:

@@ -18,6 +18,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..blas import single_blas_thread
 from ..nodes.graph import component_class, graph_nodes
 from .embedded import EmbeddedRuntime
 from ..nodes.messages import plant_truth_values, pointing_status_values
@@ -87,6 +88,7 @@ class _ctrl_c_between_samples:
             signal.signal(signal.SIGINT, self._previous)
 
 
+@single_blas_thread
 def run_sim(
     *,
     seed: int = 0,
