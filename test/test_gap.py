@@ -232,6 +232,29 @@ def test_two_effects_at_once_are_named_together_refitted_jointly():
     assert v["shrink"] > 0.7
 
 
+def test_a_pair_with_a_two_parameter_effect_is_refitted_together_with_marginal_sigmas():
+    """Modal damping (two ratios) under a motor gain: block coordinate descent, then all three values moved
+    together (gap/diagnosis.local_fit). The pair is the verdict, the withheld gap comes near the floor, and
+    each value has a sigma, from the joint Hessian and the spread over the bags, within 3 of which lies the
+    hidden value (one draw: the 95 % rate is the benchmark's to count; here zeta_1 comes out 0.02554 for
+    0.025, 2.1 sigma, the two-mode model's bias on a five-mode rig, the others within 0.1 sigma)."""
+    z = [RIG.zeta[0] * 2.5, RIG.zeta[1] * 2.2]
+    over = {"beam.damping_ratio": z}
+    st = {"friction": {"law": "nominal"}, "effects": {"motor_gain": 1.12}}
+    fit = _record(st, _pulses(10000, 31), 32, over)
+    val = _record(st, _pulses(10000, 33), 34, over)
+    d = diagnose(fit, [val], effects=("modal_damping", "motor_gain", "strain_gain", "coulomb_friction"))
+    v = d.doc["verdict"]
+    assert v["effect"] == "modal_damping+motor_gain", (d.doc["ranking"], d.doc["pairs"])
+    truth = {"gain": 1.12, "zeta_1": z[0], "zeta_2": z[1]}
+    for k, t in truth.items():
+        s = v["param_sigma"][k]
+        assert s is not None and s > 0, (k, v["param_sigma"])
+        assert abs(v["params"][k] - t) <= 3.0 * s, (k, v["params"][k], t, s)
+    assert v["sigma_from"] == "curvature and the spread over the bags"
+    assert v["gap_after"] < 1.3 * v["floor"]  # 1.12 (floor 1.00); 1.72 with block coordinate descent alone
+
+
 def test_json_report_and_model_file(tmp_path):
     """diagnose through the CLI on real bags: the contract's JSON keys, a Markdown report with PNGs,
     and a model file that loads back with the fitted parameter."""

@@ -86,6 +86,12 @@ FORM_CHANNEL_MIN = 1.25
 ZOOM_ROUNDS = 2
 #: Points along each Newton step of a ``polish`` fit, as fractions of the step.
 LINE_FRACTIONS = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1.0, 1.25)
+#: Step of the local design of a joint refit from a start (:func:`local_fit`: a pair of three or more
+#: parameters after block coordinate descent), as a share of each parameter's search box (in search
+#: coordinates): between the singles' last grid spacings (1/24 of the box in 1-D, 1/8 in 2-D).
+LOCAL_STEP = 1.0 / 16.0
+#: Designs of a :func:`local_fit` at most: each about the last minimum while that lies beyond the last design.
+LOCAL_ROUNDS = 3
 
 
 def _log(progress, msg: str) -> None:
@@ -383,6 +389,39 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
     return Fit(cand, values, sig, gfit, cand.spec(nominal, values), evals)
 
 
+def local_fit(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], rig: Rig, values) -> Fit:
+    """Refit all of ``cand``'s parameters together from ``values``: a face-centred composite design about
+    them (the centre, one step either way along each axis, the 2**d corners; steps :data:`LOCAL_STEP` of
+    each box), then Newton steps on the quadratic model of the objective (:func:`_newton_polish`), whose
+    Hessian gives each parameter's *marginal* sigma.
+
+    For pairs of three or more parameters, which block coordinate descent fits one effect at a time
+    (a grid over all of them would cost 5**d points): the descent's values moved jointly, and the
+    correlations between the two effects' parameters in the sigmas (the descent's conditional
+    curvatures would overstate how well each is known)."""
+    ps = cand.params
+    d = len(ps)
+    lo = np.array([float(p.to_u(p.lo)) for p in ps])
+    hi = np.array([float(p.to_u(p.hi)) for p in ps])
+    steps = LOCAL_STEP * (hi - lo)
+    z = [np.zeros(d)] + [s * e for e in np.eye(d) for s in (-1.0, 1.0)]
+    z += [np.array(c, dtype=float) for c in np.array(np.meshgrid(*[(-1.0, 1.0)] * d, indexing="ij")).reshape(d, -1).T]
+    evals = 0
+    f = None
+    for _ in range(LOCAL_ROUNDS):
+        u0 = np.clip(np.array([float(p.to_u(max(v, p.lo) if p.log else v)) for p, v in zip(ps, values)]), lo, hi)
+        pts = np.array([np.clip(u0 + zz * steps, lo, hi) for zz in z])
+        vals = [[float(p.from_u(u)) for p, u in zip(ps, pt)] for pt in pts]
+        gaps, _, _ = _objective([cand.spec(nominal, v) for v in vals], preps, rig, cand.robust, need_residuals=False)
+        f = _newton_polish(cand, nominal, preps, rig, pts, np.asarray(gaps) ** 2, steps, evals + len(vals))
+        evals = f.evaluations
+        u1 = np.array([float(p.to_u(max(v, p.lo) if p.log else v)) for p, v in zip(ps, f.values)])
+        if np.all(np.abs(u1 - u0) <= steps * (1.0 + 1e-9)):  # the minimum lies within the design: done
+            break
+        values = f.values  # it moved beyond the design (a descent far from the joint minimum): again there
+    return f
+
+
 def _total_sigma(cons: dict, curv: dict) -> tuple[dict, dict]:
     """(curvature sigmas, total sigmas): the total adds in quadrature the sample spread (n - 1) of the
     values the fit bag and each validation bag give alone, the part of the error that depends on the
@@ -411,21 +450,27 @@ def _narrowed(cand: Candidate, values, share: float = CONSISTENCY_BOX) -> Candid
 
 
 def _consistency(cand: Candidate, values, sigma, nominal: ModelSpec, val_preps: list[Prepared], rig: Rig,
-                 n_coarse: int | None = None) -> dict:
+                 n_coarse: int | None = None, local: bool = False) -> dict:
     """``cand`` refitted on each validation bag alone (its withheld segments), against the fit-bag values:
     per bag the values, their sigmas and how many combined sigmas they lie from the fit bag's.
+
+    ``local``: each refit is a :func:`local_fit` from the fit-bag values (pairs of three or more
+    parameters), not a grid over the narrowed box.
 
     An effect of the rig has one value whatever the excitation; an effect stretched over a wrong model
     (another beam) takes the value each excitation needs: a one-mode Ritz plant's strain gain comes out
     0.906 on pulses and 0.866 on steps, 12 sigma apart, a real 1.09 strain gain 1.095 and 1.091."""
     rows = []
     zmax = None
-    local = _narrowed(cand, values)
+    narrow = _narrowed(cand, values)
     for p in val_preps:
         if p.role != "validate":
             continue
         q = replace(p, fit_idx=p.val_idx)
-        f = fit_candidate(local, nominal, [q], rig, None, polish=n_coarse is not None)
+        if local:
+            f = local_fit(cand, nominal, [q], rig, values)
+        else:
+            f = fit_candidate(narrow, nominal, [q], rig, None, polish=n_coarse is not None)
         zs = {}
         for par, v0, s0, v1, s1 in zip(cand.params, values, sigma, f.values, f.sigma):
             if s0 is None or s1 is None or not (s0 > 0 or s1 > 0):
@@ -485,18 +530,19 @@ def _newton_polish(cand, nominal, preps, rig, pts: np.ndarray, J: np.ndarray, st
     k = int(np.argmin(Y))
     best_u, best_J = np.array(P[k]), float(Y[k])
     last = None
-    H = None
+    H = None  # the last positive definite Hessian (a later round's model, fitted where the points crowd
+    # along the last Newton step, can lose it; its curvature is still the one about the minimum)
     for _ in range(rounds):
         z = (np.array(P) - best_u) / steps
         near = np.argsort(Y)[: max(len(pts), 3 * len(ps) * len(ps))]
-        b, H = _quadratic(z[near], np.array(Y)[near])
+        b, Hr = _quadratic(z[near], np.array(Y)[near])
         try:
-            ok = bool(np.all(np.linalg.eigvalsh(H) > 0))
+            ok = bool(np.all(np.linalg.eigvalsh(Hr) > 0))
         except np.linalg.LinAlgError:
             ok = False
         if not ok:
-            H = None
             break
+        H = Hr
         # along the Newton step, batched (the flat direction's curvature is the least well known)
         step = np.linalg.solve(H, -b) * steps
         us = [np.clip(best_u + t * step, lo, hi) for t in LINE_FRACTIONS]
@@ -710,7 +756,8 @@ def diagnose(
                 continue
             t0 = time.perf_counter()
             pf = fit_pair(a.candidate, b.candidate, a.values, nominal,
-                          lambda c, base, n=None: fit_candidate(c, base, fit_preps, rig, n, polish=n is not None))
+                          lambda c, base, n=None: fit_candidate(c, base, fit_preps, rig, n, polish=n is not None),
+                          polish_joint=lambda c, v: local_fit(c, nominal, fit_preps, rig, v))
             spec = pf.spec.with_(label=name)
             pair_fits[name], pair_specs[name] = pf, spec
             _log(progress, f"  fitted pair {name:<34} fit gap {pf.fit_gap:.2f}  ({pf.evaluations} variants, "
@@ -748,11 +795,13 @@ def diagnose(
         t0 = time.perf_counter()
         bf = fits[best["effect"]]
         consistency[best["effect"]] = _consistency(bf.candidate, bf.values, bf.sigma, nominal, val_preps, rig)
-        if pair_earns and len(pair_fits[best_pair["effect"]].first.params + pair_fits[best_pair["effect"]].second.params) == 2:
+        if pair_earns:
             pf = pair_fits[best_pair["effect"]]
+            two = len(pf.first.params) + len(pf.second.params) == 2
             consistency[best_pair["effect"]] = _consistency(
-                joint_candidate(pf.first, pf.second), pf.values_first + pf.values_second, pf.sigma or [None, None],
-                nominal, val_preps, rig, JOINT_GRID)
+                joint_candidate(pf.first, pf.second), pf.values_first + pf.values_second,
+                pf.sigma or [None] * (len(pf.first.params) + len(pf.second.params)),
+                nominal, val_preps, rig, JOINT_GRID if two else None, local=not two)
         _log(progress, "  refitted on each validation bag: " + "; ".join(
             f"{k} {c['max_z']:.1f} sigma apart at most" for k, c in consistency.items() if c.get("max_z") is not None)
             + f" ({time.perf_counter() - t0:.1f} s)")

@@ -19,7 +19,10 @@ Two one-parameter effects are fitted on one grid over both,
 :data:`JOINT_GRID` points per axis, then zoomed (the valley of a masked pair
 is narrow and diagonal); a pair with a two-parameter effect by block
 coordinate descent, the second effect fitted on top of the first, then the
-first refitted on top of the second, :data:`PAIR_ROUNDS` times.
+first refitted on top of the second, :data:`PAIR_ROUNDS` times, and then all
+its parameters moved together from there (``polish_joint``: a local design
+and Newton steps, :func:`hubbeam_ros.gap.diagnosis.local_fit`), which also
+gives each parameter its marginal sigma.
 
 A pair earns its place only on withheld data: its gap must be below the best
 single's by at least :data:`PAIR_MIN_GAIN` of what that single leaves above the
@@ -63,8 +66,9 @@ class PairFit:
     spec: object
     fit_gap: float
     evaluations: int
-    #: Marginal 1-sigma of each value (joint grid fits: from the Hessian of the joint objective);
-    #: None where not known (block coordinate descent gives only conditional curvatures, not said).
+    #: Marginal 1-sigma of each value, from the Hessian of the joint objective (the joint grid, or the
+    #: joint polish after block coordinate descent); None where not known (no polish, or a Hessian
+    #: that is not positive definite).
     sigma: list[float | None] | None = None
 
     @property
@@ -106,13 +110,16 @@ def joint_candidate(a: Candidate, b: Candidate) -> Candidate:
 
 
 def fit_pair(a: Candidate, b: Candidate, values_a: Sequence[float], nominal, fit_one: Callable,
-             rounds: int = PAIR_ROUNDS) -> PairFit:
+             rounds: int = PAIR_ROUNDS, polish_joint: Callable | None = None) -> PairFit:
     """Fit ``a`` and ``b`` jointly, starting from ``a``'s single fit ``values_a``.
 
     ``fit_one(candidate, base_spec, n_coarse=None)`` fits one candidate on top of ``base_spec``
     and returns a :class:`~hubbeam_ros.gap.diagnosis.Fit`. Two one-parameter
     effects are fitted on one grid over both (a gain and a dead band that mask
-    each other are found only so); larger pairs by block coordinate descent.
+    each other are found only so); larger pairs by block coordinate descent,
+    then, given ``polish_joint(joint_candidate, start_values)`` (a ``Fit``), all
+    parameters together from the descent's values; the polish is kept if its
+    fit gap is no worse.
     """
     na = len(a.params)
     if na + len(b.params) == 2:
@@ -126,4 +133,9 @@ def fit_pair(a: Candidate, b: Candidate, values_a: Sequence[float], nominal, fit
         fa = fit_one(a, b.spec(nominal, fb.values))
         va = list(fa.values)
         evals += fb.evaluations + fa.evaluations
+    if polish_joint is not None:
+        fj = polish_joint(joint_candidate(a, b), va + list(fb.values))
+        evals += fj.evaluations
+        if fj.fit_gap <= fa.fit_gap:
+            return PairFit(a, b, list(fj.values[:na]), list(fj.values[na:]), fj.spec, fj.fit_gap, evals, list(fj.sigma))
     return PairFit(a, b, va, list(fb.values), fa.spec, fa.fit_gap, evals)
