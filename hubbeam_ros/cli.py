@@ -188,7 +188,15 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
 
     fit = recording_from_bag(args.real_bag, namespace=args.namespace)
     vals = [recording_from_bag(v, namespace=args.namespace) for v in args.validate]
-    d = diagnose(fit, vals, progress=None if args.quiet else progress)
+    ident = None
+    if args.experiment:
+        from .gap.identify import identify_bags
+        from .rig import load_rig
+
+        ident = identify_bags(args.experiment, load_rig(), keep_points=False)
+        if not args.quiet:
+            progress(f"identification experiment ({len(args.experiment)} bag(s)): {ident['psd_scale']['reason']}")
+    d = diagnose(fit, vals, progress=None if args.quiet else progress, identification=ident)
     doc = d.to_json()
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -437,6 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--json", default=None, metavar="FILE", help="write the diagnosis document (contract keys)")
     dg.add_argument("--report", default=None, metavar="DIR", help="write a Markdown report with PNG plots")
     dg.add_argument("--save-model", default=None, metavar="FILE", help="write the nominal model plus the winning effect (YAML)")
+    dg.add_argument("--experiment", action="append", default=[], metavar="BAG",
+                    help="a bag of the identification experiment (hubbeam sim --excite, the supervisor's excite "
+                         "service; repeatable): a PSD tilt its rests pin down joins the verdict")
     dg.add_argument("--namespace", default="/hubbeam", help="topic namespace (default /hubbeam)")
     dg.add_argument("--quiet", action="store_true", help="no progress on stderr")
     dg.set_defaults(func=_cmd_diagnose)

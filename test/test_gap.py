@@ -412,3 +412,17 @@ def test_segment_robust_objective_is_not_pulled_by_one_bad_segment():
     # only the sliding-friction levels are fitted on it
     robust_effects = {c.effect for c in candidates(nominal_spec(RIG)) if c.robust}
     assert robust_effects == {"coulomb_friction", "viscous_friction"}
+
+
+def test_a_spread_of_nothing_without_a_curvature_is_no_sigma():
+    """The interval's sigma: the curvature's and the spread of the bags' values in quadrature; a value no
+    bag's refit moved (a rough objective, no Newton step taken: held-out case 880047 gave 1e-16) and no
+    curvature is no sigma at all, not a zero one."""
+    from hubbeam_ros.gap.diagnosis import _total_sigma
+
+    cons = {"fit_bag": {"a": 0.9445, "b": 1.25, "c": 2.0},
+            "by_bag": [{"values": {"a": 0.9445, "b": 1.25, "c": 2.2}}, {"values": {"a": 0.9445, "b": 1.25, "c": 1.8}}]}
+    _, tot = _total_sigma(cons, {"a": None, "b": 0.03, "c": None})
+    assert tot["a"] is None
+    assert tot["b"] == pytest.approx(0.03)
+    assert tot["c"] == pytest.approx(0.2)  # the sample spread of 2.0, 2.2, 1.8

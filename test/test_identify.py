@@ -26,7 +26,7 @@ from hubbeam_ros.gap.recording import recording_from_bag
 from hubbeam_ros.gap.truth import probe_compliance
 from hubbeam_ros.rig import load_rig
 from hubbeam_ros.rig.standin import TILT_RANGE_DEG, draw_friction, draw_tilt
-from hubbeam_ros.runtime.sim import run_sim
+from hubbeam_ros.runtime.sim import DRIVERS, run_sim
 from hubbeam_ros.nodes.messages import trigger_request
 
 EXCITE_AT = 12.0  # s: the spot is held by then (HOLD at about 10 s from these starts)
@@ -182,3 +182,42 @@ def test_a_non_finite_reading_inside_a_rest_makes_no_rest_point_and_leaves_the_p
     assert fit.scale is not None and math.isfinite(fit.scale)
     lo, hi = fit.scale_95
     assert lo <= 1.01 <= hi
+
+
+def test_the_diagnosis_names_the_tilt_the_experiment_pins_and_not_a_level_one(tilted, level, tmp_path):
+    """`hubbeam diagnose --experiment BAG`: two 10 s pointing runs of the tilted stand-in cannot see its
+    tilt (the benchmark's three tilt cases are `none` from such bags); with the experiment's rests the
+    verdict names `psd_tilt`, its 95 % interval holding the hidden tilt, and the saved model carries
+    the scale. The level stand-in's experiment adds no tilt to the same bags."""
+    from hubbeam_ros.gap import diagnose
+    from hubbeam_ros.gap.model_file import load_model, save_model
+
+    recs = []
+    for k, angle in enumerate((0.3, -0.2)):
+        out = tmp_path / f"point{k}"
+        run_sim(seed=3, duration=10.0, initial_angle=angle, plant="hubbeam_ros.rig.standin:make_tilted_standin",
+                out=out, node_overrides={d: {"seed": 10 + k} for d in DRIVERS})  # the same rig, its own noise
+        recs.append(recording_from_bag(out))
+    effects = ("psd_tilt", "hub_stiction", "coulomb_friction", "motor_gain")  # the stand-in sticks (LuGre)
+    truth = draw_tilt(3)
+    d = diagnose(recs[0], recs[1:], effects=effects, identification=tilted[2])
+    v = d.doc["verdict"]
+    print(f"\nwith the tilted experiment: {v['effect']} {v['params']} +/- {v['param_sigma']}; {v['reason']}")
+    assert "psd_tilt" in v["effects"] and v["effects"][-1] == "psd_tilt"
+    assert v["effect"] == "+".join(sorted(v["effects"])) or v["effects"] == ["psd_tilt"] and v["effect"] == "psd_tilt"
+    assert abs(v["params"]["tilt"] - truth) <= 1.96 * v["param_sigma"]["tilt"]
+    save_model(d, tmp_path / "model.yaml")
+    assert load_model(tmp_path / "model.yaml").psd_scale == pytest.approx(1.0 / math.cos(v["params"]["tilt"]), rel=1e-9)
+    d2 = diagnose(recs[0], recs[1:], effects=effects, identification=level[2])
+    v2 = d2.doc["verdict"]
+    print(f"with the level experiment: {v2['effect']}; {v2['reason']}")
+    assert "psd_tilt" not in v2["effects"] and "tilt" not in v2["params"]
+    assert d2.doc["identifiability"]["experiment"]["psd_tilt"]["tilt_found"] is False
+    # the command line: the same bags, every candidate, the experiment's bag read by hubbeam identify
+    from hubbeam_ros.cli import main
+
+    js = tmp_path / "d.json"
+    assert main(["diagnose", str(tmp_path / "point0"), "--validate", str(tmp_path / "point1"), "--experiment",
+                 str(tilted[0]), "--json", str(js), "--quiet"]) == 0
+    v3 = json.loads(js.read_text())["verdict"]
+    assert "psd_tilt" in v3["effects"] and v3["params"]["tilt"] == pytest.approx(v["params"]["tilt"], rel=1e-12)

@@ -432,7 +432,10 @@ def _total_sigma(cons: dict, curv: dict) -> tuple[dict, dict]:
         vals = [v0] + [r["values"][name] for r in cons["by_bag"]]
         spread = float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
         s0 = curv.get(name)
-        total[name] = math.hypot(s0 or 0.0, spread) if (s0 is not None or spread > 0) else None
+        # without a curvature, a spread of nothing (each bag's refit left the value where it started: a
+        # rough objective, no Newton step taken) is no sigma at all, not a zero one
+        moved = spread > 1e-9 * max(abs(float(v0)), 1e-300)
+        total[name] = math.hypot(s0 or 0.0, spread) if (s0 is not None or moved) else None
     return dict(curv), total
 
 
@@ -660,6 +663,7 @@ def diagnose(
     effects: Sequence[str] = EFFECTS,
     progress: Callable[[str], None] | None = None,
     seed: int = 0,
+    identification: dict | None = None,
 ) -> Diagnosis:
     """Diagnose the gap between the nominal model and ``fit`` (and ``validate``).
 
@@ -673,6 +677,10 @@ def diagnose(
     effects : names of the candidates to try (default: all of the vocabulary's effects).
     progress : callable, optional
         Called with one line per stage (the CLI prints them on stderr).
+    identification : dict, optional
+        The document of :func:`hubbeam_ros.gap.identify.identify_bags` over the identification
+        experiment's bags (``hubbeam diagnose --experiment BAG``): a PSD tilt it pins down joins the
+        verdict (:func:`_experiment_tilt`), which pointing bags alone cannot see.
     """
     t_start = time.perf_counter()
     rig = rig if rig is not None else load_rig()
@@ -868,6 +876,25 @@ def diagnose(
     else:
         params = best["params"] if effect == best["effect"] else {}
         sig = best["param_sigma"] if effect == best["effect"] else {}
+    names = list(best_pair["effects"]) if is_pair else [] if effect in ("none", "unexplained") else [effect]
+    # the identification experiment: a tilt its rests pin down joins the verdict (pointing bags cannot see it)
+    exp_tilt = _experiment_tilt(identification)
+    if exp_tilt is not None and effect != "unexplained" and "psd_tilt" not in names:
+        names.append("psd_tilt")  # last: it closes none of the gap the pointing bags show
+        effect = "+".join(sorted(names)) if len(names) > 1 else "psd_tilt"
+        params = {**params, "tilt": exp_tilt["tilt"]}
+        sig = {**(sig_total if sig_total is not None else sig), "tilt": exp_tilt["sigma"]}
+        sig_total = sig if sig_total is not None else None
+        sig_curv = None if sig_curv is None else {**sig_curv, "tilt": exp_tilt["sigma"]}
+        winner_spec = (winner_spec or nominal).with_(psd_scale=exp_tilt["scale"], label=effect)
+        lo, hi = exp_tilt["tilt_deg_95"]
+        reason += (f"; the identification experiment pins the PSD scale at {exp_tilt['scale']:.5f} (95 % "
+                   f"[{exp_tilt['scale_95'][0]:.5f}, {exp_tilt['scale_95'][1]:.5f}], {exp_tilt['n_points']} rests on "
+                   f"{exp_tilt['n_cells']} encoder counts): a PSD tilt of {math.degrees(exp_tilt['tilt']):.2f} deg "
+                   f"(95 % [{lo:.2f}, {hi:.2f}]), which the pointing bags cannot see")
+    elif exp_tilt is not None and effect == "unexplained":
+        reason += (f"; the identification experiment also finds a PSD tilt of {math.degrees(exp_tilt['tilt']):.2f} deg, "
+                   f"not named while the rest of the gap is unexplained")
     verdict = {
         "effect": effect,
         "gap_before": round(gap_before, 4),
@@ -876,7 +903,7 @@ def diagnose(
         "shrink": round(1.0 - gap_after / gap_before, 4) if gap_before > 0 else 0.0,
         "share_closed": _share(gap_before, gap_after, floor_val),
         "excess_over_floor": round(excess, 4),
-        "effects": (list(best_pair["effects"]) if is_pair else [] if effect in ("none", "unexplained") else [effect]),
+        "effects": names,
         "params": params,
         "param_sigma": sig_total if sig_total is not None else sig,
         "param_sigma_curvature": sig_curv if sig_curv is not None else sig,
@@ -893,7 +920,8 @@ def diagnose(
         "pairs": pair_rows,
         "consistency": consistency,
         "localization": _localization(preps, rig, None if winner_spec is None else (effect, winner_spec)),
-        "identifiability": _identifiability(preps, rig),
+        "identifiability": {**_identifiability(preps, rig),
+                            **({"experiment": _experiment_summary(identification)} if identification else {})},
         "metric": {
             "name": "pooled normalized multi-step-ahead prediction RMS",
             "definition": "sqrt(sum over valid (channel, sample) of ((reading - prediction) / sigma_channel)^2 / count); "
@@ -912,6 +940,33 @@ def diagnose(
     }
     _log(progress, f"verdict: {effect} ({reason}); gap {gap_before:.2f} -> {gap_after:.2f}, floor {floor_val:.2f}")
     return Diagnosis(doc, preps, fits, winner_spec, combo_spec, rig, val_res)
+
+
+def _experiment_tilt(ident: dict | None) -> dict | None:
+    """The PSD tilt the identification experiment pins down, or None: its rests must pin the scale with
+    a 95 % interval above 1 (``tilt_found`` of :func:`hubbeam_ros.gap.identify.psd_scale_from_rest`: a
+    level PSD reads at scale 1, a tilted one at 1/cos(tilt) > 1, so an interval that holds 1 is no
+    evidence of a tilt)."""
+    if not ident:
+        return None
+    e = ident.get("psd_scale") or {}
+    if not e.get("tilt_found") or e.get("scale") is None:
+        return None
+    lo, hi = (float(x) for x in e["scale_95"])
+    scale = float(e["scale"])
+    tilt = math.acos(1.0 / scale)
+    sigma = float(e["sigma"]) / (scale * math.tan(tilt)) if e.get("sigma") else None  # d scale / d tilt = scale tan(tilt)
+    return {"tilt": tilt, "sigma": sigma, "scale": scale, "scale_95": [lo, hi], "tilt_deg_95": list(e["tilt_deg_95"]),
+            "n_points": int(e.get("n_points", 0)), "n_cells": int(e.get("n_cells", 0))}
+
+
+def _experiment_summary(ident: dict) -> dict:
+    """What the identification experiment's bags gave (the PSD scale, the probe's stiffness), for the document."""
+    e = dict(ident.get("psd_scale") or {})
+    e.pop("posterior", None)
+    return {"bags": list(ident.get("bags", [])), "psd_tilt": e,
+            "presliding": [{k: v for k, v in p.items() if k in ("bag", "k_p", "k_p_95", "cycles", "reason")}
+                           for p in ident.get("presliding", [])]}
 
 
 def _identifiability(preps, rig) -> dict:
