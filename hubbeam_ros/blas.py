@@ -3,9 +3,11 @@
 numpy's OpenBLAS starts a thread per core and hands products of a few hundred
 elements to them. Ours are that small (a 14-state Kalman filter, batched over
 a grid's candidates), so the threads cost more than they give: on the 2-core
-machine, ``diagnose`` of a 30 s fit bag with two validation bags took 33.8 s of
-CPU and 19.8 s of wall time with them, 18.1 s and 18.1 s with one thread, for
-the same report (``hubbeam diagnose``; measured in the issue 10 note).
+machine, :func:`hubbeam_ros.gap.diagnose` of the held-out benchmark case 880048
+(a 30 s fit bag, two validation bags; called in one Python process) took 33.8 s
+of CPU and 19.8 s of wall time with them, 18.1 s and 18.1 s with
+``OPENBLAS_NUM_THREADS=1``, and 18.4 s and 18.4 s under this module's
+decorator, for the same verdict and gap (measured in the issue 10 note).
 
 :func:`single_blas_thread` limits BLAS to one thread around the package's
 long-running entry points (the diagnosis, the embedded runtime, the ROS-free

@@ -954,7 +954,7 @@ def _experiment_tilt(ident: dict | None) -> dict | None:
         return None
     lo, hi = (float(x) for x in e["scale_95"])
     scale = float(e["scale"])
-    tilt = math.acos(1.0 / scale)
+    tilt = math.radians(float(e["tilt_deg"]))  # identify's tilt of this scale (its one home)
     sigma = float(e["sigma"]) / (scale * math.tan(tilt)) if e.get("sigma") else None  # d scale / d tilt = scale tan(tilt)
     return {"tilt": tilt, "sigma": sigma, "scale": scale, "scale_95": [lo, hi], "tilt_deg_95": list(e["tilt_deg_95"]),
             "n_points": int(e.get("n_points", 0)), "n_cells": int(e.get("n_cells", 0))}
