@@ -170,6 +170,27 @@ def test_the_floor_twins_shifted_starts_share_one_run_as_separate_runs_would_giv
         assert np.mean(tw.strain_a != alone.strain_a) < 1e-3 and np.mean(tw.psd_x != alone.psd_x) < 1e-3
 
 
+def test_filters_of_several_rigs_in_one_pass_give_what_each_gives_alone():
+    """kalman_estimates(specs=...): one recording's filters for a nominal, a heavier-tip and a
+    stiffer-damped rig, stepped side by side, against each filter run on its own."""
+    from hubbeam_ros.gap.estimator import kalman_estimates
+
+    v = _pulses(4000, seed=5)
+    rec = _record({"friction": {"law": "nominal"}}, v, 3, {"beam.point_mass": 0.034})
+    nom = nominal_spec(RIG)
+    specs = [nom, nom.with_(rig_overrides=(("beam.point_mass", 0.034),)),
+             nom.with_(rig_overrides=(("beam.damping_ratio", (0.03, 0.04)),))]
+    together = kalman_estimates([rec] * 3, RIG, specs=specs)
+    for sp, est in zip(specs, together):
+        alone = kalman_estimates([rec], RIG, spec=sp)[0]
+        assert est.spec is sp
+        assert np.allclose(est.x, alone.x, rtol=1e-9, atol=1e-12 * np.abs(alone.x).max())
+        assert np.allclose(est.innovation_rms, alone.innovation_rms, rtol=1e-9)
+    assert not np.allclose(together[0].x, together[1].x)  # the rigs' filters do differ
+    with pytest.raises(ValueError, match="one of specs per recording"):
+        kalman_estimates([rec], RIG, specs=specs)
+
+
 def test_modal_estimate_recovers_frequency_and_damping():
     """A 1.0 Hz, 1 % damped plus a 6.78 Hz, 1.5 % damped decay: both recovered within 1 % in
     frequency and 20 % in damping (4 s window, decimated to 100 Hz)."""
@@ -335,11 +356,13 @@ def test_an_effect_outside_the_library_is_unexplained():
 def test_an_explanation_over_another_beam_model_is_not_a_constant_of_the_rig():
     """The one-mode Rayleigh-Ritz plant of examples/ (written apart from this package's physics, no
     effect added), against a real 0.93 strain gain on the same excitations: refitted on the
-    validation bag alone, the Ritz plant's strain gain (alone, and with a tip mass) lands more than
-    CONSISTENCY_MAX_Z sigmas from its fit-bag value (it is what each excitation needs, not a
-    constant of the rig); the real one within it. (Whether that turns the verdict to unexplained also
-    depends on the gap left, FORM_GAP_MIN: on these 20 s bags the pair leaves 2.49 floors, just under
-    2.5, and stays the verdict; the benchmark reports the verdicts.)"""
+    validation bag alone, the Ritz plant's strain gain (and the pair with a tip mass, when that earns
+    its place) lands more than CONSISTENCY_MAX_Z sigmas from its fit-bag value (it is what each
+    excitation needs, not a constant of the rig); the real one within it. On these 20 s bags the
+    verdict is unexplained: strain_gain closes 57 %, and strain_gain+tip_mass, 2.59 floors, does not
+    earn its second effect (needed 2.52). Before each candidate with another beam was scored from its
+    own anchors, that pair left 2.49 floors, earned its place and was the verdict (FORM_GAP_MIN 2.5 let
+    it stand)."""
     from examples.rayleigh_ritz_plant import make_plant
 
     from hubbeam_ros.gap.diagnosis import CONSISTENCY_MAX_Z
@@ -357,7 +380,10 @@ def test_an_explanation_over_another_beam_model_is_not_a_constant_of_the_rig():
     d = diagnose(ritz[0], ritz[1:], effects=effects)
     assert d.doc["verdict"]["gap_before"] > 3.0
     cons = d.doc["consistency"]
-    assert "strain_gain" in cons and "strain_gain+tip_mass" in cons, cons
+    assert d.doc["verdict"]["effect"] == "unexplained", d.doc["verdict"]["reason"]
+    assert "strain_gain" in cons, cons
+    if d.doc["verdict"]["best_two"]["beats_best"]:  # a pair that earns its place is checked too
+        assert "strain_gain+tip_mass" in cons, cons
     assert all(c["max_z"] > CONSISTENCY_MAX_Z for c in cons.values()), cons
     real = recs(lambda: standin_from_settings(RIG, {"friction": {"law": "nominal"}, "effects": {"strain_gain": 0.93}}))
     d = diagnose(real[0], real[1:], effects=effects)
@@ -426,3 +452,28 @@ def test_a_spread_of_nothing_without_a_curvature_is_no_sigma():
     assert tot["a"] is None
     assert tot["b"] == pytest.approx(0.03)
     assert tot["c"] == pytest.approx(0.2)  # the sample spread of 2.0, 2.2, 1.8
+
+
+def test_a_heavier_tip_is_scored_from_its_own_anchors_and_its_true_model_sits_at_the_floor():
+    """A 0.040 kg tip (the datasheet's 0.028 kg x 1.45; development benchmark case 37's draw) on the
+    benchmark's steps: the hidden rig's own two-mode model, scored on the withheld bag, sits near the
+    floor (the nominal filter's anchors left it at 5.09 floors on case 37's bag: the filter's states of
+    the heavier tip are off by more than the modal basis map mends), and the diagnosis closes the gap."""
+    from hubbeam_ros.gap.diagnosis import _score, prepare
+
+    over = {"beam.point_mass": 0.0404}
+    st = {"friction": {"law": "nominal"}}
+    v_fit, th_fit = excitation("pulses", 37, 20.0)
+    v_val, th_val = excitation("steps", 37, 20.0)
+    fit = _record(st, v_fit, 41, over, th_fit)
+    val = _record(st, v_val, 42, over, th_val)
+    p = prepare(val, RIG, "validate")
+    truth = nominal_spec(RIG).with_(rig_overrides=tuple(over.items()))
+    g, _ = _score([nominal_spec(RIG), truth], [p], "val", RIG)
+    print(f"\nwithheld steps bag: nominal {g[0]:.2f} floors, the hidden rig's model {g[1]:.2f}")
+    assert g[0] > 3.0 and g[1] < 1.25
+    d = diagnose(fit, [val], effects=("tip_mass", "modal_damping", "input_delay", "strain_gain"))
+    v = d.doc["verdict"]
+    print(f"verdict {v['effect']} {v['params']} gap {v['gap_before']:.2f} -> {v['gap_after']:.2f}")
+    assert v["effect"] == "tip_mass" and v["params"]["point_mass"] == pytest.approx(0.0404, abs=0.002)
+    assert v["gap_after"] < 1.3

@@ -14,7 +14,11 @@ Pipeline (:func:`diagnose`):
 3. Every vocabulary effect is fitted on the fit data (a batched grid search,
    :mod:`hubbeam_ros.gap.candidates`) and scored on the withheld data: the
    ``--validate`` recordings, or else a withheld third of the segments of the
-   one recording (every third segment). Ranking by withheld gap.
+   one recording (every third segment). Ranking by withheld gap. On the
+   withheld data a candidate whose beam differs (tip mass, damping) is
+   re-anchored from its own rig's Kalman filter (:meth:`Prepared.estimate_for`);
+   the fits keep the nominal anchors (one filter pass per recording, not per
+   grid point).
 4. Verdict: ``none`` if the nominal model is within the floor's margin on
    the withheld data (:data:`NONE_MARGIN`); else the best candidate if it
    closes at least :data:`MIN_SHARE` of the above-floor gap; else
@@ -48,7 +52,7 @@ from ..blas import single_blas_thread
 from ..rig.params import Rig, load_rig
 from .candidates import EFFECTS, Candidate, candidates
 from .errors import TooShortError
-from .estimator import KalmanEstimate, kalman_estimate
+from .estimator import KalmanEstimate, kalman_estimate, kalman_estimates
 from .floor import truncation_floor
 from .metric import gap_by_channel, normalized_residuals
 from .model import CHANNELS, ModelSpec, nominal_spec
@@ -119,6 +123,29 @@ class Prepared:
     #: per spec (``ModelSpec.key()``) scored on the fit segments: the per-segment sums of squares and
     #: counts of its residuals, so that a grid point met again (a zoom's centre) is not predicted again
     memo: dict = field(default_factory=dict, init=False, repr=False)  # not carried by replace()
+    #: Kalman estimates of this recording by the rig of a structural variant (``ModelSpec.rig_overrides``:
+    #: another tip mass, damping, stiffness), for scoring it on withheld data from its own anchors
+    own_est: dict = field(default_factory=dict, init=False, repr=False)
+
+    def estimate_for(self, spec: ModelSpec) -> KalmanEstimate:
+        """The anchors' estimate for scoring ``spec`` on withheld data: the nominal one, or, for a spec
+        whose beam differs, the filter of its own rig (the nominal filter's states of a heavier tip are off
+        by more than the modal basis map mends: the true model of a 0.040 kg tip scored 5.09 floors from
+        the nominal anchors, 1.06 from its own, on a benchmark steps bag; development seed 37)."""
+        ro = spec.rig_overrides
+        if not ro:
+            return self.est
+        if ro not in self.own_est:
+            self.add_estimates([ro])
+        return self.own_est[ro]
+
+    def add_estimates(self, overrides: Sequence[tuple]) -> None:
+        """Run the filters of these rigs (``rig_overrides``) not run yet over the recording, in one pass."""
+        todo = list(dict.fromkeys(ro for ro in overrides if ro and ro not in self.own_est))
+        if todo:
+            base = self.est.spec
+            ests = kalman_estimates([self.rec] * len(todo), base.rig, specs=[base.with_(rig_overrides=ro) for ro in todo])
+            self.own_est.update(zip(todo, ests))
 
 
 def prepare(rec: Recording, rig: Rig, role: str, horizon: float = HORIZON, seed: int = 0) -> Prepared:
@@ -198,7 +225,17 @@ def _score(specs: list[ModelSpec], preps: list[Prepared], which: str, rig: Rig) 
             per.append(None)
             continue
         seg = p.seg.subset(idx)
-        r = normalized_residuals(p.rec, predict(specs, p.rec, p.est, seg), seg, rig, p.scale)
+        if which == "val":  # each spec from its own rig's anchors (see Prepared.estimate_for)
+            groups: dict[tuple, list[int]] = {}
+            for i, sp in enumerate(specs):
+                groups.setdefault(sp.rig_overrides, []).append(i)
+            p.add_estimates(list(groups))
+            pred = np.empty((G, seg.S, seg.N, 4))
+            for ro, ii in groups.items():
+                pred[ii] = predict([specs[i] for i in ii], p.rec, p.estimate_for(specs[ii[0]]), seg)
+        else:
+            pred = predict(specs, p.rec, p.est, seg)
+        r = normalized_residuals(p.rec, pred, seg, rig, p.scale)
         ok = np.isfinite(r)
         ss += np.where(ok, r * r, 0.0).sum(axis=(1, 2, 3))
         cnt += ok.sum(axis=(1, 2, 3))

@@ -96,6 +96,7 @@ def kalman_estimates(
     rig: Rig,
     *,
     spec: ModelSpec | None = None,
+    specs: Sequence[ModelSpec] | None = None,
     torque_sigma: float = 0.005,
     disturbance_sigma: float = 0.5,
     modal_sigma: float = 0.05,
@@ -112,6 +113,11 @@ def kalman_estimates(
 
     Parameters
     ----------
+    spec : ModelSpec, optional
+        The filter's model for every recording (default: the nominal one).
+    specs : sequence of ModelSpec, optional
+        Instead of ``spec``, one model per recording (of one number of modes): one recording's
+        filters for several rigs in the same pass (a structural variant scored from its own anchors).
     torque_sigma : float
         White process noise on the hub torque, N m.
     disturbance_sigma : float
@@ -125,18 +131,12 @@ def kalman_estimates(
     recs = list(recs)
     if not recs or any(r.n != recs[0].n or r.dt != recs[0].dt for r in recs):
         raise ValueError("kalman_estimates needs recordings of one length and sample time")
-    spec = spec if spec is not None else nominal_spec(rig)
+    if specs is None:
+        specs = [spec if spec is not None else nominal_spec(rig)] * len(recs)
+    elif spec is not None or len(specs) != len(recs):
+        raise ValueError("kalman_estimates: give spec, or one of specs per recording")
+    specs = list(specs)
     dt = recs[0].dt
-    lp = linear_parts(spec, dt)
-    nd, ns = lp.nd, 2 * lp.nd
-    na = ns + 1
-    Phi = np.zeros((na, na))
-    Phi[:ns, :ns] = lp.Phi
-    Phi[:ns, ns] = lp.Gt
-    Phi[ns, ns] = 1.0
-    Gu = np.append(lp.Gu, 0.0)
-    Gt = np.append(lp.Gt, 0.0)
-    C = np.hstack([lp.Cq, np.zeros((4, nd + 1))])
     sig = channel_sigmas(rig)
     Rd = np.diag(
         [
@@ -146,37 +146,65 @@ def kalman_estimates(
             sig[3] ** 2 + (psd_model_lsb * rig.psd_lsb) ** 2,
         ]
     )
-    # process noise: torque on the hub, forces on each modal coordinate (held over a step)
-    Gm = np.zeros((na, nd))
-    Gm[nd:ns, :] = lp.model.Minv * dt
-    nm = (nd - 1) // 2
-    ms = np.broadcast_to(np.asarray(modal_sigma, dtype=float), (nm,)) if np.ndim(modal_sigma) else np.full(nm, float(modal_sigma))
-    Wd = np.diag(np.concatenate([[torque_sigma**2], ms**2, ms**2]))
-    Q = Gm @ Wd @ Gm.T + 1e-18 * np.eye(na)
-    Q[ns, ns] = disturbance_sigma**2 * dt
-    K_all = _gain(Phi, None, C, Q, Rd)
-    K_nop = _gain(Phi, None, C[:3], Q, Rd[:3, :3])
-    f = spec.friction_law
+
+    def matrices(sp: ModelSpec) -> dict:
+        lp = linear_parts(sp, dt)
+        nd, ns = lp.nd, 2 * lp.nd
+        na = ns + 1
+        Phi = np.zeros((na, na))
+        Phi[:ns, :ns] = lp.Phi
+        Phi[:ns, ns] = lp.Gt
+        Phi[ns, ns] = 1.0
+        C = np.hstack([lp.Cq, np.zeros((4, nd + 1))])
+        # process noise: torque on the hub, forces on each modal coordinate (held over a step)
+        Gm = np.zeros((na, nd))
+        Gm[nd:ns, :] = lp.model.Minv * dt
+        nm = (nd - 1) // 2
+        ms = np.broadcast_to(np.asarray(modal_sigma, dtype=float), (nm,)) if np.ndim(modal_sigma) else np.full(nm, float(modal_sigma))
+        Wd = np.diag(np.concatenate([[torque_sigma**2], ms**2, ms**2]))
+        Q = Gm @ Wd @ Gm.T + 1e-18 * np.eye(na)
+        Q[ns, ns] = disturbance_sigma**2 * dt
+        K_all = _gain(Phi, None, C, Q, Rd)
+        K_nop = _gain(Phi, None, C[:3], Q, Rd[:3, :3])
+        f = sp.friction_law
+        return {"nd": nd, "PhiT": Phi.T, "CaT": C.T, "KaT": K_all.T,
+                "KnT": np.vstack([K_nop.T, np.zeros((1, na))]),  # the PSD's innovation weighs nothing without it
+                "Gu": np.append(lp.Gu, 0.0), "Gt": np.append(lp.Gt, 0.0), "fc": f.coulomb, "vt": f.tanh_velocity}
+
+    built: dict = {}
+    for sp in specs:
+        if sp.key() not in built:
+            built[sp.key()] = matrices(sp)
+    per = [built[sp.key()] for sp in specs]
+    nd = per[0]["nd"]
+    if any(m["nd"] != nd for m in per):
+        raise ValueError("kalman_estimates: the models of one pass must have the same number of modes")
+    ns, na = 2 * nd, 2 * nd + 1
+    if len(built) == 1:  # one model: its matrices broadcast over the recordings
+        m = per[0]
+        PhiT, CaT, KaT, KnT, Gu, Gt, fc, vt = (m[k] for k in ("PhiT", "CaT", "KaT", "KnT", "Gu", "Gt", "fc", "vt"))
+    else:  # a model per recording: stacked, the same products batched
+        PhiT, CaT, KaT, KnT, Gu, Gt = (np.stack([m[k] for m in per]) for k in ("PhiT", "CaT", "KaT", "KnT", "Gu", "Gt"))
+        fc, vt = (np.array([m[k] for m in per]) for k in ("fc", "vt"))
     F, n = len(recs), recs[0].n
     Y = np.stack([measurement_matrix(r) for r in recs], axis=1)  # (n, F, 4)
     valid = np.stack([r.psd_valid for r in recs], axis=1)  # (n, F)
     Y[..., 3] = np.where(valid, Y[..., 3], 0.0)  # a PSD out of range is not read (its gain row is 0)
-    u = np.stack([spec.motor_voltage(r.voltage, dt) for r in recs], axis=1)  # (n, F)
+    u = np.stack([sp.motor_voltage(r.voltage, dt) for sp, r in zip(specs, recs)], axis=1)  # (n, F)
     # initial state: at rest, hub at the first readings (PSD if in range), beams straight
     Z = np.zeros((F, 3, na))  # rows: estimate, strain contribution, PSD contribution
     k0 = min(n, 20)
     for i in range(F):
         if valid[:k0, i].any():
-            Z[i, 0, 0] = np.mean(Y[:k0, i, 3][valid[:k0, i]]) / (rig.D * spec.psd_scale)
+            Z[i, 0, 0] = np.mean(Y[:k0, i, 3][valid[:k0, i]]) / (rig.D * specs[i].psd_scale)
         else:
             Z[i, 0, 0] = float(np.mean(Y[:k0, i, 0]))
     out = np.empty((n, F, 3, na))
     E0 = np.empty((n, F, 4))
-    CaT, PhiT = C.T, Phi.T
-    KaT = K_all.T
-    KnT = np.vstack([K_nop.T, np.zeros((1, na))])  # the PSD's innovation weighs nothing without it
-    fc, vt = f.coulomb, f.tanh_velocity
     Yr = np.zeros((F, 3, 4))
+    stacked = len(built) > 1
+    KaTw = KaT if stacked else KaT[None]
+    KnTw = KnT if stacked else KnT[None]
     matmul, tanh, where = np.matmul, np.tanh, np.where
     for k in range(n):
         yk = Y[k]
@@ -190,7 +218,7 @@ def kalman_estimates(
         elif not vk.any():
             Z += matmul(E, KnT)
         else:
-            Z += matmul(E, where(vk[:, None, None], KaT, KnT))
+            Z += matmul(E, where(vk[:, None, None], KaTw, KnTw))
         E0[k] = E[:, 0]
         out[k] = Z
         tau = fc * tanh(Z[:, 0, nd] / vt)
@@ -207,7 +235,7 @@ def kalman_estimates(
             dx_strain=out[:, i, 1, :ns].copy(),
             dx_psd=out[:, i, 2, :ns].copy(),
             innovation_rms=irms[i],
-            spec=spec,
+            spec=specs[i],
             disturbance=out[:, i, 0, ns].copy(),
         )
         for i in range(F)
