@@ -17,8 +17,9 @@ Pipeline (:func:`diagnose`):
    one recording (every third segment). Ranking by withheld gap. On the
    withheld data a candidate whose beam differs (tip mass, damping) is
    re-anchored from its own rig's Kalman filter (:meth:`Prepared.estimate_for`);
-   the fits keep the nominal anchors (one filter pass per recording, not per
-   grid point).
+   the fits keep the nominal anchors (one or two extra filter passes per
+   validation recording, the rigs of one scoring call side by side; not one
+   per grid point).
 4. Verdict: ``none`` if the nominal model is within the floor's margin on
    the withheld data (:data:`NONE_MARGIN`); else the best candidate if it
    closes at least :data:`MIN_SHARE` of the above-floor gap; else
