@@ -191,6 +191,26 @@ def test_filters_of_several_rigs_in_one_pass_give_what_each_gives_alone():
         kalman_estimates([rec], RIG, specs=specs)
 
 
+def test_variants_anchored_by_different_filters_share_one_prediction_pass():
+    """predict() with one estimate per spec gives what predicting each group from its own estimate gives."""
+    from hubbeam_ros.gap.estimator import kalman_estimates
+    from hubbeam_ros.gap.predict import make_segments, predict
+
+    v = _pulses(4000, seed=5)
+    rec = _record({"friction": {"law": "nominal"}}, v, 3, {"beam.point_mass": 0.034})
+    nom = nominal_spec(RIG)
+    heavy = nom.with_(rig_overrides=(("beam.point_mass", 0.034),))
+    e_nom, e_heavy = kalman_estimates([rec] * 2, RIG, specs=[nom, heavy])
+    seg = make_segments(rec.n, 2000)
+    specs = [nom, heavy, heavy.with_(gain=1.1), nom.with_(delay=0.004)]
+    mixed = predict(specs, rec, [e_nom, e_heavy, e_heavy, e_nom], seg)
+    np.testing.assert_allclose(mixed[[0, 3]], predict([specs[0], specs[3]], rec, e_nom, seg), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(mixed[[1, 2]], predict([specs[1], specs[2]], rec, e_heavy, seg), rtol=1e-12, atol=1e-15)
+    assert not np.allclose(mixed[1], predict([heavy], rec, e_nom, seg)[0])  # the anchors do matter
+    with pytest.raises(ValueError, match="2 estimates for 4 specs"):
+        predict(specs, rec, [e_nom, e_heavy], seg)
+
+
 def test_modal_estimate_recovers_frequency_and_damping():
     """A 1.0 Hz, 1 % damped plus a 6.78 Hz, 1.5 % damped decay: both recovered within 1 % in
     frequency and 20 % in damping (4 s window, decimated to 100 Hz)."""
@@ -477,3 +497,62 @@ def test_a_heavier_tip_is_scored_from_its_own_anchors_and_its_true_model_sits_at
     print(f"verdict {v['effect']} {v['params']} gap {v['gap_before']:.2f} -> {v['gap_after']:.2f}")
     assert v["effect"] == "tip_mass" and v["params"]["point_mass"] == pytest.approx(0.0404, abs=0.002)
     assert v["gap_after"] < 1.3
+
+
+def test_a_delay_under_a_heavier_tip_is_found_jointly_from_the_first_fits_anchors():
+    """A 4.6 ms input delay under a 0.0362 kg tip (development benchmark case 31's draw), 20 s bags: the
+    tip mass alone absorbs part of the delay's lag (it fits 0.0378 kg). The fit segments of the specs with
+    a tip mass are anchored by the filter of the first tip-mass fit's rig (the nominal filter's states of
+    the heavier tip are off), and the screen searches the tip mass about its single fit: the pair is
+    found and earns its place. (Before: verdict tip_mass 0.0378 kg, 2.54 floors left; the best pair
+    tip_mass + modal_damping, 2.70.)"""
+    over = {"beam.point_mass": 0.0362}
+    st = {"friction": {"law": "nominal"}, "effects": {"input_delay": 0.0046}}
+    v_fit, th_fit = excitation("pulses", 31, 20.0)
+    v_val, th_val = excitation("steps", 31, 20.0)
+    fit = _record(st, v_fit, 41, over, th_fit)
+    val = _record(st, v_val, 42, over, th_val)
+    d = diagnose(fit, [val], effects=("tip_mass", "modal_damping", "input_delay", "strain_gain",
+                                      "viscous_friction", "motor_gain"))
+    v = d.doc["verdict"]
+    print(f"\nverdict {v['effect']} {v['params']} gap {v['gap_before']:.2f} -> {v['gap_after']:.2f}; {v.get('best_two')}")
+    assert v["effect"] == "input_delay+tip_mass" and v["effects"] == ["tip_mass", "input_delay"]
+    assert v["params"]["point_mass"] == pytest.approx(0.0362, abs=0.001)
+    assert v["params"]["delay"] == pytest.approx(0.0046, abs=0.0005)
+    assert v["gap_after"] < 1.25 and v["gap_before"] > 5.0
+
+
+def test_a_pair_earns_its_place_over_a_single_already_near_the_floor(tmp_path):
+    """The development benchmark's case 14 (30 s bags: a 3.4 ms delay under a 0.033 kg tip): the tip mass
+    alone leaves 1.17 floors on the withheld bags, within the floor's own uncertainty (1.25 floors), and
+    the pair reaches 0.85, below the floor. A pair near the floor must gain at least that uncertainty
+    (0.25 floors) as well as half of what the single leaves above the floor; it was barred outright."""
+    from hubbeam_ros.gap.benchmark import make_case_bags
+
+    case = make_case_bags("input_delay+tip_mass", 14, tmp_path)
+    fit = recording_from_bag(case["bags"]["fit"]["path"])
+    vals = [recording_from_bag(case["bags"][r]["path"]) for r in ("val1", "val2")]
+    d = diagnose(fit, vals)
+    v = d.doc["verdict"]
+    single = d.doc["ranking"][0]
+    print(f"\nbest single {single['effect']} {single['gap_after']:.2f}; verdict {v['effect']} {v['params']} "
+          f"gap {v['gap_before']:.2f} -> {v['gap_after']:.2f}; {v.get('best_two')}")
+    assert single["effect"] == "tip_mass" and single["gap_after"] < 1.25 * v["floor"]
+    assert v["effect"] == "input_delay+tip_mass"
+    assert v["gap_after"] <= single["gap_after"] - 0.25 * v["floor"] and v["gap_after"] < v["floor"]
+    truth = case["truth"]
+    assert v["params"]["point_mass"] == pytest.approx(truth["tip_mass"]["point_mass"], rel=0.05)
+    assert v["params"]["delay"] == pytest.approx(truth["input_delay"]["delay"], abs=0.001)
+
+
+def test_a_value_on_the_bound_of_its_search_range_is_recognised():
+    """_on_bound: a tip mass at 2.5 x the datasheet's (the box's top) and a delay of 0 s (its floor) are on a
+    bound; values inside the box, or names no candidate has, are not."""
+    from hubbeam_ros.gap.candidates import candidates
+    from hubbeam_ros.gap.diagnosis import _on_bound
+
+    cands = candidates(nominal_spec(RIG))
+    m_hi = 2.5 * RIG.m_d
+    assert _on_bound(cands, {"point_mass": m_hi}) == [("point_mass", pytest.approx(m_hi), "upper")]
+    assert _on_bound(cands, {"delay": 0.0, "gain": 1.1}) == [("delay", 0.0, "lower")]
+    assert _on_bound(cands, {"point_mass": 0.999 * m_hi, "zeta_1": RIG.zeta[0], "no_such": 1.0}) == []

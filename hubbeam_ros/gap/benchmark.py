@@ -76,6 +76,11 @@ INDEPENDENT = {
 #: cases was run, and never to be used while the method is developed (or changed: a new set of
 #: held-out seeds needs a new constant, and the old results stay comparable).
 HELD_OUT_SEED = 880_000
+#: The first seed of a second held-out set (``--seed 990000``): fixed on 2026-12-21, before any of its cases
+#: was run, because the first set's misses had been looked at while the method was developed (the rule
+#: that an explanation pinned on its search bound is stretched, not found, was prompted by one of them,
+#: 880045); the same rules as the first set's apply to it.
+HELD_OUT_SEED_2 = 990_000
 
 
 def all_labels() -> tuple[str, ...]:
@@ -358,6 +363,7 @@ def run_benchmark(
                 "consistency_z": {k: c.get("max_z") for k, c in (d.doc.get("consistency") or {}).items()},
                 "runner_up": d.doc["ranking"][1]["effect"] if len(d.doc["ranking"]) > 1 else None,
                 "best": d.doc["ranking"][0]["effect"],
+                "best_gap": d.doc["ranking"][0]["gap_after"],
                 "t_generate_s": round(t_gen, 2),
                 "t_diagnose_s": round(t_diag, 2),
                 "cpu_diagnose_s": round(c_diag, 2),

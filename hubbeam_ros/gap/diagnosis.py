@@ -16,10 +16,12 @@ Pipeline (:func:`diagnose`):
    ``--validate`` recordings, or else a withheld third of the segments of the
    one recording (every third segment). Ranking by withheld gap. On the
    withheld data a candidate whose beam differs (tip mass, damping) is
-   re-anchored from its own rig's Kalman filter (:meth:`Prepared.estimate_for`);
-   the fits keep the nominal anchors (one or two extra filter passes per
-   validation recording, the rigs of one scoring call side by side; not one
-   per grid point).
+   re-anchored from its own rig's Kalman filter (:meth:`Prepared.estimate_for`;
+   one or two extra filter passes per validation recording, the rigs of one
+   scoring call side by side; not one per grid point). On the fit data a spec
+   with another beam is anchored by the nearest of the nominal rig and the
+   beam singles' first fits (:meth:`Prepared.fit_estimate_for`: one more pass
+   over the fit recording), and the beam singles are fitted again from there.
 4. Verdict: ``none`` if the nominal model is within the floor's margin on
    the withheld data (:data:`NONE_MARGIN`); else the best candidate if it
    closes at least :data:`MIN_SHARE` of the above-floor gap; else
@@ -127,6 +129,9 @@ class Prepared:
     #: Kalman estimates of this recording by the rig of a structural variant (``ModelSpec.rig_overrides``:
     #: another tip mass, damping, stiffness), for scoring it on withheld data from its own anchors
     own_est: dict = field(default_factory=dict, init=False, repr=False)
+    #: the structural variants (``rig_overrides``) whose filters also anchor the *fit* segments
+    #: (:meth:`fit_estimate_for`): the beam singles' first fits (:func:`diagnose`)
+    fit_refs: list = field(default_factory=list, init=False, repr=False)
 
     def estimate_for(self, spec: ModelSpec) -> KalmanEstimate:
         """The anchors' estimate for scoring ``spec`` on withheld data: the nominal one, or, for a spec
@@ -140,6 +145,31 @@ class Prepared:
             self.add_estimates([ro])
         return self.own_est[ro]
 
+    def fit_estimate_for(self, spec: ModelSpec) -> KalmanEstimate:
+        """The anchors for scoring ``spec`` on the fit segments: the filter of the rig nearest to
+        ``spec``'s beam among the nominal one and :attr:`fit_refs` (distance: the squared log ratios of the
+        overridden values, a value not overridden taken from the nominal rig). A filter per grid point
+        would cost 0.3 s of CPU per point over a 30 s bag; the nearest reference is one pass for all."""
+        ro = spec.rig_overrides
+        if not ro or not self.fit_refs:
+            return self.est
+        base = self.est.spec.base
+        best, d_best = None, _beam_distance(ro, (), base)
+        for ref in self.fit_refs:
+            d = _beam_distance(ro, ref, base)
+            if d < d_best:
+                best, d_best = ref, d
+        return self.est if best is None else self.own_est[best]
+
+    def add_fit_refs(self, refs: Sequence[tuple]) -> None:
+        """Anchor the fit segments of specs near these rigs (``rig_overrides``) from their filters (one
+        pass for the new ones); the remembered fit scores are dropped, their anchors may have changed."""
+        new = [r for r in dict.fromkeys(refs) if r and r not in self.fit_refs]
+        if new:
+            self.add_estimates(new)
+            self.fit_refs.extend(new)
+            self.memo.clear()
+
     def add_estimates(self, overrides: Sequence[tuple]) -> None:
         """Run the filters of these rigs (``rig_overrides``) not run yet over the recording, in one pass."""
         todo = list(dict.fromkeys(ro for ro in overrides if ro and ro not in self.own_est))
@@ -147,6 +177,28 @@ class Prepared:
             base = self.est.spec
             ests = kalman_estimates([self.rec] * len(todo), base.rig, specs=[base.with_(rig_overrides=ro) for ro in todo])
             self.own_est.update(zip(todo, ests))
+
+
+def _dotted(d: dict, path: str):
+    for k in path.split("."):
+        d = d[k]
+    return d
+
+
+def _beam_distance(a: tuple, b: tuple, base: Rig) -> float:
+    """Squared log-ratio distance between two rigs' overrides (a key one of them lacks: the base rig's
+    value; every overridden beam value is positive: masses, damping ratios, moduli)."""
+    da, db = dict(a), dict(b)
+    keys = sorted(set(da) | set(db))
+    if not keys:
+        return 0.0
+    bd = base.to_dict() if any(k not in da or k not in db for k in keys) else {}
+    out = 0.0
+    for k in keys:
+        va = np.atleast_1d(np.asarray(da[k] if k in da else _dotted(bd, k), dtype=float))
+        vb = np.atleast_1d(np.asarray(db[k] if k in db else _dotted(bd, k), dtype=float))
+        out += float(np.sum(np.log(np.maximum(np.abs(va), 1e-300) / np.maximum(np.abs(vb), 1e-300)) ** 2))
+    return out
 
 
 def prepare(rec: Recording, rig: Rig, role: str, horizon: float = HORIZON, seed: int = 0) -> Prepared:
@@ -227,15 +279,11 @@ def _score(specs: list[ModelSpec], preps: list[Prepared], which: str, rig: Rig) 
             continue
         seg = p.seg.subset(idx)
         if which == "val":  # each spec from its own rig's anchors (see Prepared.estimate_for)
-            groups: dict[tuple, list[int]] = {}
-            for i, sp in enumerate(specs):
-                groups.setdefault(sp.rig_overrides, []).append(i)
-            p.add_estimates(list(groups))
-            pred = np.empty((G, seg.S, seg.N, 4))
-            for ro, ii in groups.items():
-                pred[ii] = predict([specs[i] for i in ii], p.rec, p.estimate_for(specs[ii[0]]), seg)
-        else:
-            pred = predict(specs, p.rec, p.est, seg)
+            p.add_estimates(list(dict.fromkeys(sp.rig_overrides for sp in specs)))
+            anchor = p.estimate_for
+        else:  # the nearest of the nominal rig and the beam singles' first fits (Prepared.fit_estimate_for)
+            anchor = p.fit_estimate_for
+        pred = predict(specs, p.rec, [anchor(sp) for sp in specs], seg)
         r = normalized_residuals(p.rec, pred, seg, rig, p.scale)
         ok = np.isfinite(r)
         ss += np.where(ok, r * r, 0.0).sum(axis=(1, 2, 3))
@@ -508,6 +556,10 @@ def _consistency(cand: Candidate, values, sigma, nominal: ModelSpec, val_preps: 
         if p.role != "validate":
             continue
         q = replace(p, fit_idx=p.val_idx)
+        q.own_est = p.own_est  # a cache of filters by rig: shared
+        ref = cand.spec(nominal, values).rig_overrides
+        if ref:  # anchored as the fit bag's fit was (Prepared.fit_estimate_for)
+            q.add_fit_refs([ref])
         if local:
             f = local_fit(cand, nominal, [q], rig, values)
         else:
@@ -744,6 +796,21 @@ def diagnose(
             f"  fitted {c.effect:<18} " + ", ".join(f"{p.name}={v:.4g}" for p, v in zip(c.params, f.values))
             + f"  fit gap {f.fit_gap:.2f}  ({f.evaluations} variants, {time.perf_counter() - t0:.1f} s)",
         )
+    # a beam single's first fit anchors the fit segments of the specs near it (Prepared.fit_estimate_for),
+    # and the beam singles are fitted again from there: the nominal filter's states of a heavier tip are
+    # off (on the withheld data each spec has its own anchors anyway)
+    refs = list(dict.fromkeys(fits[c.effect].spec.rig_overrides for c in cands if fits[c.effect].spec.rig_overrides))
+    if refs:
+        t0 = time.perf_counter()
+        for p in fit_preps:
+            p.add_fit_refs(refs)
+        for c in cands:
+            if fits[c.effect].spec.rig_overrides:
+                f = fit_candidate(c, nominal, fit_preps, rig)
+                fits[c.effect] = f
+                _log(progress, f"  refitted {c.effect:<16} " + ", ".join(f"{p.name}={v:.4g}" for p, v in zip(c.params, f.values))
+                     + f"  fit gap {f.fit_gap:.2f}  (anchored by the first fit's rig)")
+        _log(progress, f"  beam singles refitted from their own anchors ({time.perf_counter() - t0:.1f} s)")
     # score on withheld data
     specs = [nominal] + [fits[c.effect].spec for c in cands]
     vgaps, vper = _score(specs, val_preps, "val", rig)
@@ -783,7 +850,10 @@ def diagnose(
             b = fits[r["effect"]].candidate
             if compatible(first.candidate, b):
                 if len(first.candidate.params) + len(b.params) == 2:  # masked pairs need both at once
-                    fb = fit_candidate(joint_candidate(first.candidate, b), nominal, fit_preps, rig)
+                    # the first about its single fit (CONSISTENCY_BOX of its box), the second over all of its
+                    # box: on the whole of both, the coarse grid's steps (a factor of 1.7 in tip mass, 7.5 ms
+                    # of delay) passed a true 0.036 kg tip with a 4.6 ms delay by (development seed 31)
+                    fb = fit_candidate(joint_candidate(_narrowed(first.candidate, first.values), b), nominal, fit_preps, rig)
                 else:
                     fb = fit_candidate(b, first.spec, fit_preps, rig)
                 screened.append((fb.fit_gap, first, fits[r["effect"]], fb.spec))
@@ -828,8 +898,12 @@ def diagnose(
                 })
             pair_rows.sort(key=lambda d: d["gap_after"])
     best_pair = pair_rows[0] if pair_rows else None
-    need = best["gap_after"] - PAIR_MIN_GAIN * max(best["gap_after"] - floor_val, 0.0)
-    pair_earns = best_pair is not None and best_pair["gap_after"] <= need and best["gap_after"] > NONE_MARGIN * floor_val
+    # a pair earns its second effect on withheld data: it closes PAIR_MIN_GAIN of what the best single leaves
+    # above the floor, and gains at least the floor's own uncertainty (NONE_MARGIN - 1 floors), so that a
+    # single already near the floor needs a pair that reaches below it (a 3.4 ms delay under a 0.033 kg tip:
+    # the tip alone 1.17 floors, the pair 0.85; development seed 14; it was barred outright before)
+    need = best["gap_after"] - max(PAIR_MIN_GAIN * max(best["gap_after"] - floor_val, 0.0), (NONE_MARGIN - 1.0) * floor_val)
+    pair_earns = best_pair is not None and best_pair["gap_after"] <= need and gap_before > NONE_MARGIN * floor_val
     combo = None
     if best_pair is not None:
         combo = {"effects": best_pair["effects"], "gap_after": best_pair["gap_after"],
@@ -843,7 +917,9 @@ def diagnose(
         consistency[best["effect"]] = _consistency(bf.candidate, bf.values, bf.sigma, nominal, val_preps, rig)
         if pair_earns:
             pf = pair_fits[best_pair["effect"]]
-            two = len(pf.first.params) + len(pf.second.params) == 2
+            # two one-parameter effects: a grid over the narrowed box (a masked pair's narrow valley), unless one
+            # of them is a tip mass, whose every point finds new beam modes (dev seed 31: 9.9 s on two bags)
+            two = len(pf.first.params) + len(pf.second.params) == 2 and "tip_mass" not in pf.names
             consistency[best_pair["effect"]] = _consistency(
                 joint_candidate(pf.first, pf.second), pf.values_first + pf.values_second,
                 pf.sigma or [None] * (len(pf.first.params) + len(pf.second.params)),
@@ -895,6 +971,23 @@ def diagnose(
                   f"{e_gap:.2f} floors (more than {FORM_GAP_MIN:g}): the structure of the model is off, not one of "
                   f"its parameters")
         form = row_of(effect).get("form")
+        if form and form.get("channel"):
+            reason += (f"; with it, the worst channel is {form['channel']} of {form['bag']} "
+                       f"({form['nominal']:.2f} -> {form['after']:.2f} floors)")
+        effect = "unexplained" if gap_before > UNEXPLAINED_MIN * floor_val else "none"
+    # model-form honesty: an explanation that needs a value on the bound of its search box (the range the
+    # vocabulary admits) and still leaves more than FORM_GAP_MIN floors is stretched over a structure it does
+    # not have (a tip mass of 2.5 x the datasheet's standing in for a softer beam); its sigma is unknown there,
+    # so the consistency rule above cannot judge it
+    e_row = row_of(effect)
+    e_gap = e_row.get("gap_after")
+    pinned = _on_bound(cands, e_row.get("params") or {}) if effect not in ("none", "unexplained") else []
+    if pinned and e_gap is not None and e_gap > FORM_GAP_MIN * floor_val:
+        name, v, bound = pinned[0]
+        reason = (f"{effect} would close the gap ({reason}), but its {name} sits on the {bound} bound of its search "
+                  f"range ({v:.4g}) and it still leaves {e_gap:.2f} floors (more than {FORM_GAP_MIN:g}): the effect is "
+                  f"stretched over a structure the model does not have, not found")
+        form = e_row.get("form")
         if form and form.get("channel"):
             reason += (f"; with it, the worst channel is {form['channel']} of {form['bag']} "
                        f"({form['nominal']:.2f} -> {form['after']:.2f} floors)")
@@ -978,6 +1071,25 @@ def diagnose(
     }
     _log(progress, f"verdict: {effect} ({reason}); gap {gap_before:.2f} -> {gap_after:.2f}, floor {floor_val:.2f}")
     return Diagnosis(doc, preps, fits, winner_spec, combo_spec, rig, val_res)
+
+
+def _on_bound(cands: Sequence[Candidate], params: dict) -> list[tuple[str, float, str]]:
+    """The parameters among ``params`` that sit on a bound of their candidate's search box (within 1e-6 of
+    its width in search coordinates): ``(name, value, 'lower' | 'upper')``."""
+    box = {p.name: p for c in cands for p in c.params}
+    out = []
+    for name, v in params.items():
+        p = box.get(name)
+        if p is None:
+            continue
+        lo, hi = float(p.to_u(p.lo)), float(p.to_u(p.hi))
+        u = float(p.to_u(max(v, p.lo) if p.log else v))
+        tol = 1e-6 * (hi - lo)
+        if u <= lo + tol:
+            out.append((name, float(v), "lower"))
+        elif u >= hi - tol:
+            out.append((name, float(v), "upper"))
+    return out
 
 
 def _experiment_tilt(ident: dict | None) -> dict | None:

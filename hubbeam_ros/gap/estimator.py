@@ -202,9 +202,6 @@ def kalman_estimates(
     out = np.empty((n, F, 3, na))
     E0 = np.empty((n, F, 4))
     Yr = np.zeros((F, 3, 4))
-    stacked = len(built) > 1
-    KaTw = KaT if stacked else KaT[None]
-    KnTw = KnT if stacked else KnT[None]
     matmul, tanh, where = np.matmul, np.tanh, np.where
     for k in range(n):
         yk = Y[k]
@@ -218,7 +215,7 @@ def kalman_estimates(
         elif not vk.any():
             Z += matmul(E, KnT)
         else:
-            Z += matmul(E, where(vk[:, None, None], KaTw, KnTw))
+            Z += matmul(E, where(vk[:, None, None], KaT, KnT))  # (F, 4, na) from one gain or one per recording
         E0[k] = E[:, 0]
         out[k] = Z
         tau = fc * tanh(Z[:, 0, nd] / vt)

@@ -26,7 +26,8 @@ gives each parameter its marginal sigma.
 
 A pair earns its place only on withheld data: its gap must be below the best
 single's by at least :data:`PAIR_MIN_GAIN` of what that single leaves above the
-floor. A second effect fitted on the fit data always lowers the *fit* gap a
+floor, and by at least the floor's own uncertainty (``NONE_MARGIN - 1`` floors,
+0.25: a single near the floor needs a pair that goes below it). A second effect fitted on the fit data always lowers the *fit* gap a
 little (one more parameter); on data it was not fitted on, a spurious second
 effect gains nothing, or loses.
 """

@@ -22,6 +22,7 @@ recording from one initial state (the drift-prone comparison).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -67,7 +68,7 @@ def _basis_map(spec: ModelSpec, nominal: ModelSpec, dt: float) -> np.ndarray | N
     """Map nominal modal coordinates to ``spec``'s when its mode shapes differ
     (another tip mass): per beam, match the gauge strain and the line-of-sight
     deflection ``w + (D - r_h - x_d) w'`` at the diode. None if identical."""
-    if not spec.rig_overrides or all(k != "beam.point_mass" for k, _ in spec.rig_overrides):
+    if all(k != "beam.point_mass" for k, _ in spec.rig_overrides + nominal.rig_overrides):
         return None
     m0 = linear_parts(nominal, dt).model
     m1 = linear_parts(spec, dt).model
@@ -104,8 +105,9 @@ def _windows(a: np.ndarray, starts: np.ndarray, N: int) -> np.ndarray:
     return a[..., idx]
 
 
-def predict(specs: list[ModelSpec], rec: Recording, est: KalmanEstimate, seg: Segments) -> np.ndarray:
-    """Predicted readings (noise-free, unquantised) of every spec.
+def predict(specs: list[ModelSpec], rec: Recording, est: KalmanEstimate | Sequence[KalmanEstimate], seg: Segments) -> np.ndarray:
+    """Predicted readings (noise-free, unquantised) of every spec, anchored to ``est`` (one estimate for
+    all, or one per spec: variants anchored by different filters still share one pass over the samples).
 
     Returns
     -------
@@ -113,13 +115,16 @@ def predict(specs: list[ModelSpec], rec: Recording, est: KalmanEstimate, seg: Se
     the samples ``seg.sample_index()``.
     """
     dt = rec.dt
+    ests = list(est) if isinstance(est, (list, tuple)) else [est] * len(specs)
+    if len(ests) != len(specs):
+        raise ValueError(f"predict: {len(ests)} estimates for {len(specs)} specs")
     out = np.empty((len(specs), seg.S, seg.N, 4))
     plain = [i for i, s in enumerate(specs) if not isinstance(s.friction_law, SpringStiction)]
     spring = [i for i, s in enumerate(specs) if isinstance(s.friction_law, SpringStiction)]
     if plain:
-        out[plain] = _predict_plain([specs[i] for i in plain], rec, est, seg, dt)
+        out[plain] = _predict_plain([specs[i] for i in plain], rec, [ests[i] for i in plain], seg, dt)
     if spring:
-        out[spring] = _predict_spring([specs[i] for i in spring], rec, est, seg, dt)
+        out[spring] = _predict_spring([specs[i] for i in spring], rec, [ests[i] for i in spring], seg, dt)
     return out
 
 
@@ -130,7 +135,7 @@ def _outputs(H: np.ndarray, parts: list, nd: int) -> np.ndarray:
     return np.matmul(H.reshape(G, S * N, nd), CqT).reshape(G, S, N, 4)
 
 
-def _predict_plain(specs, rec, est, seg, dt) -> np.ndarray:
+def _predict_plain(specs, rec, ests, seg, dt) -> np.ndarray:
     parts = [linear_parts(s, dt) for s in specs]
     nd = parts[0].nd
     if any(p.nd != nd for p in parts):
@@ -142,7 +147,7 @@ def _predict_plain(specs, rec, est, seg, dt) -> np.ndarray:
     fc = np.array([s.friction_law.coulomb for s in specs])[:, None]
     vt = np.array([s.friction_law.tanh_velocity for s in specs])[:, None]
     U = np.stack([_windows(s.motor_voltage(rec.voltage, dt), seg.starts, N) for s in specs])  # (G, S, N)
-    X = np.stack([anchor_states(s, est, seg.starts, dt) for s in specs])  # (G, S, ns)
+    X = np.stack([anchor_states(s, e, seg.starts, dt) for s, e in zip(specs, ests)])  # (G, S, ns)
     H = np.empty((G, S, N, nd))  # the positions: what the readings depend on
     tanh = np.tanh
     matmul = np.matmul
@@ -181,7 +186,7 @@ def _spring_initial(spec: ModelSpec, f: SpringStiction, X: np.ndarray, u0: np.nd
     return stuck, anchor, direction, X
 
 
-def _predict_spring(specs, rec, est, seg, dt) -> np.ndarray:
+def _predict_spring(specs, rec, ests, seg, dt) -> np.ndarray:
     parts = [linear_parts(s, dt) for s in specs]
     nd = parts[0].nd
     G, S, N = len(specs), seg.S, seg.N
@@ -201,7 +206,7 @@ def _predict_spring(specs, rec, est, seg, dt) -> np.ndarray:
     anchor = np.empty((G, S))
     direction = np.empty((G, S))
     for g, s in enumerate(specs):
-        x0 = anchor_states(s, est, seg.starts, dt)
+        x0 = anchor_states(s, ests[g], seg.starts, dt)
         stuck[g], anchor[g], direction[g], X[g] = _spring_initial(s, fr[g], x0, U[g, :, 0], parts[g])
     H = np.empty((G, S, N, nd))  # the positions: what the readings depend on
     ns = 2 * nd
