@@ -222,7 +222,7 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
 def _cmd_gap_benchmark(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .gap.benchmark import HELD_OUT_SEED, format_report, run_benchmark
+    from .gap.benchmark import HELD_OUT_SEED, HELD_OUT_SEED_2, format_report, run_benchmark
 
     def progress(msg: str) -> None:
         print(f"gap-benchmark: {msg}", file=sys.stderr, flush=True)
@@ -233,8 +233,9 @@ def _cmd_gap_benchmark(args: argparse.Namespace) -> int:
     seed = HELD_OUT_SEED if args.held_out else (args.seed or 0)
     summary = run_benchmark(cases=args.cases, seed=seed, out=args.out, duration=args.duration, progress=progress,
                             labels=labels)
+    held = seed in (HELD_OUT_SEED, HELD_OUT_SEED_2)  # the second set is run with --seed 990000
     summary["seeds"] = (f"held out ({seed} to {seed + args.cases - 1}, fixed in gap/benchmark.py before they were run)"
-                        if args.held_out else f"{seed} to {seed + args.cases - 1} (development seeds)")
+                        if held else f"{seed} to {seed + args.cases - 1} (development seeds)")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(summary, indent=2))

@@ -344,7 +344,7 @@ def test_benchmark_labels_held_out_seeds_and_interval_coverage():
     assert set(B.CLASSES) <= set(labels) and set(B.PAIR_CLASSES) <= set(labels) and "ritz_plant" in labels
     assert B.expected_verdict("ritz_plant") == "unexplained" and B.expected_verdict("motor_gain") == "motor_gain"
     assert all("+".join(sorted(p.split("+"))) == p for p in B.PAIR_CLASSES)  # as the verdict names them
-    assert B.HELD_OUT_SEED == 880_000
+    assert B.HELD_OUT_SEED == 880_000 and B.HELD_OUT_SEED_2 == 990_000
     o, st, truth = B.draw_case("actuator_deadzone+motor_gain", 4)
     assert set(truth) == {"actuator_deadzone", "motor_gain"} and {"deadzone", "motor_gain"} <= set(st["effects"])
     with pytest.raises(SystemExit):  # the held-out seeds are fixed: not both
