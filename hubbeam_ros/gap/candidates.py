@@ -95,6 +95,11 @@ class Candidate:
     #: mean square: for effects whose fit a single badly anchored or drifting segment can bias.
     robust: bool = False
 
+    @property
+    def costly(self) -> bool:
+        """Every point of its fit finds new beam modes (a tip mass): fewer grid points, local refits."""
+        return self.family == "beam" and self.effect == "tip_mass"
+
     def spec(self, nominal: ModelSpec, values: Sequence[float]) -> ModelSpec:
         s = self.build(nominal, [float(v) for v in values])
         return s.with_(label=self.effect)

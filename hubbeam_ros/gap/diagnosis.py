@@ -52,7 +52,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..blas import single_blas_thread
-from ..rig.params import Rig, load_rig
+from ..rig.params import Rig, dotted_get, load_rig
 from .candidates import EFFECTS, Candidate, candidates
 from .errors import TooShortError
 from .estimator import KalmanEstimate, kalman_estimate, kalman_estimates
@@ -179,12 +179,6 @@ class Prepared:
             self.own_est.update(zip(todo, ests))
 
 
-def _dotted(d: dict, path: str):
-    for k in path.split("."):
-        d = d[k]
-    return d
-
-
 def _beam_distance(a: tuple, b: tuple, base: Rig) -> float:
     """Squared log-ratio distance between two rigs' overrides (a key one of them lacks: the base rig's
     value; every overridden beam value is positive: masses, damping ratios, moduli)."""
@@ -195,8 +189,8 @@ def _beam_distance(a: tuple, b: tuple, base: Rig) -> float:
     bd = base.to_dict() if any(k not in da or k not in db for k in keys) else {}
     out = 0.0
     for k in keys:
-        va = np.atleast_1d(np.asarray(da[k] if k in da else _dotted(bd, k), dtype=float))
-        vb = np.atleast_1d(np.asarray(db[k] if k in db else _dotted(bd, k), dtype=float))
+        va = np.atleast_1d(np.asarray(da[k] if k in da else dotted_get(bd, k), dtype=float))
+        vb = np.atleast_1d(np.asarray(db[k] if k in db else dotted_get(bd, k), dtype=float))
         out += float(np.sum(np.log(np.maximum(np.abs(va), 1e-300) / np.maximum(np.abs(vb), 1e-300)) ** 2))
     return out
 
@@ -400,7 +394,7 @@ def fit_candidate(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], ri
     """
     ps = cand.params
     dim = len(ps)
-    costly = cand.family == "beam" and cand.effect == "tip_mass"  # each point finds new beam modes
+    costly = cand.costly
     nc = n_coarse or ((7 if costly else 9) if dim == 1 else 5)
     nf = (5 if costly else 7) if dim == 1 else 5
     evals = 0
@@ -919,7 +913,7 @@ def diagnose(
             pf = pair_fits[best_pair["effect"]]
             # two one-parameter effects: a grid over the narrowed box (a masked pair's narrow valley), unless one
             # of them is a tip mass, whose every point finds new beam modes (dev seed 31: 9.9 s on two bags)
-            two = len(pf.first.params) + len(pf.second.params) == 2 and "tip_mass" not in pf.names
+            two = len(pf.first.params) + len(pf.second.params) == 2 and not (pf.first.costly or pf.second.costly)
             consistency[best_pair["effect"]] = _consistency(
                 joint_candidate(pf.first, pf.second), pf.values_first + pf.values_second,
                 pf.sigma or [None] * (len(pf.first.params) + len(pf.second.params)),

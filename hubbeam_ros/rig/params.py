@@ -23,7 +23,7 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
-__all__ = ["Rig", "load_rig_dict", "load_rig", "with_overrides", "rig_yaml_path", "RigConfigError", "rig_problems"]
+__all__ = ["Rig", "load_rig_dict", "load_rig", "with_overrides", "rig_yaml_path", "RigConfigError", "rig_problems", "dotted_get"]
 
 
 from ..errors import RigConfigError  # noqa: E402 - re-exported here, its historical home
@@ -81,7 +81,8 @@ def with_overrides(rig: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict
     return out
 
 
-def _get(d: Mapping[str, Any], path: str) -> Any:
+def dotted_get(d: Mapping[str, Any], path: str) -> Any:
+    """The value at a dotted path of a rig dict (``beam.point_mass``)."""
     node: Any = d
     for part in path.split("."):
         if not isinstance(node, Mapping) or part not in node:
@@ -407,10 +408,10 @@ class Rig:
         problems = rig_problems(d)
         if problems:
             _raise_problems(problems, origin)
-        f = lambda path: float(_get(d, path))  # noqa: E731 - validated above
-        i = lambda path: int(_get(d, path))  # noqa: E731
-        bar = tuple(float(v) for v in _get(d, "friction.breakaway_ratio_range"))
-        prr = tuple(float(v) for v in _get(d, "friction.presliding_range"))
+        f = lambda path: float(dotted_get(d, path))  # noqa: E731 - validated above
+        i = lambda path: int(dotted_get(d, path))  # noqa: E731
+        bar = tuple(float(v) for v in dotted_get(d, "friction.breakaway_ratio_range"))
+        prr = tuple(float(v) for v in dotted_get(d, "friction.presliding_range"))
         return cls(
             L=f("beam.length"),
             b=f("beam.height"),
@@ -418,7 +419,7 @@ class Rig:
             E=f("beam.youngs_modulus"),
             rho=f("beam.density"),
             r_h=f("beam.clamp_radius"),
-            zeta=tuple(float(z) for z in _get(d, "beam.damping_ratio")),
+            zeta=tuple(float(z) for z in dotted_get(d, "beam.damping_ratio")),
             zeta_higher=f("beam.damping_ratio_higher"),
             m_d=f("beam.point_mass"),
             x_d=f("beam.point_mass_position"),
