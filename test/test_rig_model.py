@@ -153,3 +153,32 @@ def test_mode_table_json_keys():
         assert hz == sorted(hz)
         for m in doc[key]:
             assert {"hz", "turns_hub", "controllable"} <= set(m)
+
+
+def _fe_cantilever_hz(L, EI, mu, m, x_d, n_el=60, n=3):
+    """Independent check: Euler-Bernoulli Hermite finite elements (clamped root), point mass at a node."""
+    h = L / n_el
+    k = EI / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                              [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
+    me = mu * h / 420 * np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                                  [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+    N = 2 * (n_el + 1)
+    K, M = np.zeros((N, N)), np.zeros((N, N))
+    for e in range(n_el):
+        i = slice(2 * e, 2 * e + 4)
+        K[i, i] += k
+        M[i, i] += me
+    node = int(round(x_d / h))
+    assert abs(node * h - x_d) < 1e-12, "the mass must sit on a node"
+    M[2 * node, 2 * node] += m
+    w2 = sla.eigh(K[2:, 2:], M[2:, 2:], eigvals_only=True)[:n]
+    return np.sqrt(w2) / (2 * np.pi)
+
+
+@pytest.mark.parametrize("mass_factor", [0.0, 0.5, 1.0, 2.0, 4.0])
+def test_cantilever_with_a_point_mass_matches_finite_elements(mass_factor):
+    # the exact modes (roots of the matching determinant) against a 60-element Hermite model, whose
+    # first three frequencies come within 2.1e-7 of the exact ones at this mesh (0 to 4 diode masses)
+    m = mass_factor * RIG.m_d
+    hz = cantilever_modes(RIG.L, RIG.EI, RIG.mu, m, RIG.x_d, 3).hz
+    np.testing.assert_allclose(hz, _fe_cantilever_hz(RIG.L, RIG.EI, RIG.mu, m, RIG.x_d), rtol=2e-6)

@@ -201,26 +201,28 @@ def kalman_estimates(
             Z[i, 0, 0] = float(np.mean(Y[:k0, i, 0]))
     out = np.empty((n, F, 3, na))
     E0 = np.empty((n, F, 4))
-    Yr = np.zeros((F, 3, 4))
+    # the readings each row of Z answers (all four; the gauges'; the PSD's), and the drive's input, for
+    # every sample at once: the loop below is left with the filter's own products
+    Yr = np.zeros((n, F, 3, 4))
+    Yr[:, :, 0] = Y
+    Yr[:, :, 1, 1:3] = Y[..., 1:3]
+    Yr[:, :, 2, 3] = Y[..., 3]
+    UG = u[..., None] * Gu  # (n, F, na)
+    all_valid, none_valid = valid.all(axis=1).tolist(), (~valid.any(axis=1)).tolist()
     matmul, tanh, where = np.matmul, np.tanh, np.where
     for k in range(n):
-        yk = Y[k]
-        Yr[:, 0] = yk
-        Yr[:, 1, 1:3] = yk[:, 1:3]
-        Yr[:, 2, 3] = yk[:, 3]
-        E = Yr - matmul(Z, CaT)
-        vk = valid[k]
-        if vk.all():
+        E = Yr[k] - matmul(Z, CaT)
+        if all_valid[k]:
             Z += matmul(E, KaT)
-        elif not vk.any():
+        elif none_valid[k]:
             Z += matmul(E, KnT)
         else:
-            Z += matmul(E, where(vk[:, None, None], KaT, KnT))  # (F, 4, na) from one gain or one per recording
+            Z += matmul(E, where(valid[k][:, None, None], KaT, KnT))  # (F, 4, na) from one gain or one per recording
         E0[k] = E[:, 0]
         out[k] = Z
         tau = fc * tanh(Z[:, 0, nd] / vt)
         Z = matmul(Z, PhiT)
-        Z[:, 0] += u[k][:, None] * Gu - tau[:, None] * Gt
+        Z[:, 0] += UG[k] - tau[:, None] * Gt
     # innovations: every sample for the encoder and the gauges, the PSD's where it was read
     seen = np.concatenate([np.ones((n, F, 3), dtype=bool), valid[:, :, None]], axis=2)
     innov = np.where(seen, E0 * E0, 0.0).sum(axis=0)  # (F, 4)

@@ -63,17 +63,45 @@ def _tip_basis(b: float, L: float, x: np.ndarray | float, d: int) -> np.ndarray:
     return np.stack(f, axis=-1) * b**d * (-1.0) ** d
 
 
-def _matching_matrix(b: float, L: float, x_d: float, EI: float, mu: float, m: float) -> np.ndarray:
-    """The 4x4 matching conditions at x_d; unknowns (a1, a2, c1, c2)."""
-    w2 = EI * b**4 / mu  # omega^2
-    A = np.zeros((4, 4))
-    for row, d in enumerate((0, 1, 2)):
-        A[row, :2] = _root_basis(b, x_d, d)
-        A[row, 2:] = -_tip_basis(b, L, x_d, d)
-    # EI (w_tip''' - w_root''') = m w^2 w(x_d)
-    A[3, :2] = -EI * _root_basis(b, x_d, 3) - m * w2 * _root_basis(b, x_d, 0)
-    A[3, 2:] = EI * _tip_basis(b, L, x_d, 3)
+def _matching_matrices(b: np.ndarray | float, L: float, x_d: float, EI: float, mu: float, m: float) -> np.ndarray:
+    """The 4x4 matching conditions at x_d for every wavenumber in ``b``: shape ``b.shape + (4, 4)``.
+
+    Unknowns (a1, a2, c1, c2); rows: deflection, slope and moment continuity, then the shear jump
+    ``EI [w'''] = m w^2 w(x_d)``. The same entries as :func:`_root_basis` and
+    :func:`_tip_basis` give, written out so that a whole grid of wavenumbers is one array operation
+    (the root search evaluates thousands).
+    """
+    b = np.asarray(b, dtype=float)
+    r, t = b * x_d, b * (L - x_d)
+    chr_, shr, cr, sr = np.cosh(r), np.sinh(r), np.cos(r), np.sin(r)
+    cht, sht, ct, st = np.cosh(t), np.sinh(t), np.cos(t), np.sin(t)
+    b2, b3 = b * b, b * b * b
+    w2 = EI * b2 * b2 / mu  # omega^2
+    A = np.empty(b.shape + (4, 4))
+    # root side: cosh - cos, sinh - sin and their x-derivatives
+    A[..., 0, 0], A[..., 0, 1] = chr_ - cr, shr - sr
+    A[..., 1, 0], A[..., 1, 1] = b * (shr + sr), b * (chr_ - cr)
+    A[..., 2, 0], A[..., 2, 1] = b2 * (chr_ + cr), b2 * (shr + sr)
+    A[..., 3, 0] = -EI * b3 * (shr - sr) - m * w2 * (chr_ - cr)
+    A[..., 3, 1] = -EI * b3 * (chr_ + cr) - m * w2 * (shr - sr)
+    # tip side (in xi = L - x; d/dx = -d/dxi), entered with the minus sign of the continuity rows
+    A[..., 0, 2], A[..., 0, 3] = -(cht + ct), -(sht + st)
+    A[..., 1, 2], A[..., 1, 3] = b * (sht - st), b * (cht + ct)
+    A[..., 2, 2], A[..., 2, 3] = -b2 * (cht - ct), -b2 * (sht - st)
+    A[..., 3, 2], A[..., 3, 3] = -EI * b3 * (sht + st), -EI * b3 * (cht - ct)
     return A
+
+
+def _matching_matrix(b: float, L: float, x_d: float, EI: float, mu: float, m: float) -> np.ndarray:
+    """The 4x4 matching conditions at x_d for one wavenumber; unknowns (a1, a2, c1, c2)."""
+    return _matching_matrices(float(b), L, x_d, EI, mu, m)
+
+
+def _scaled_det(b: np.ndarray | float, L: float, x_d: float, EI: float, mu: float, m: float) -> np.ndarray:
+    """Determinant of the matching matrices with unit rows (O(1) despite the cosh growth)."""
+    A = _matching_matrices(b, L, x_d, EI, mu, m)
+    A = A / np.sqrt(np.einsum("...ij,...ij->...i", A, A))[..., None]
+    return np.linalg.det(A)
 
 
 @dataclass(frozen=True)
@@ -174,14 +202,11 @@ def _compute_modes(L: float, EI: float, mu: float, m: float, x_d: float, n: int)
         raise ValueError("n must be >= 1")
 
     def det(b: float) -> float:
-        A = _matching_matrix(b, L, x_d, EI, mu, m)
-        # scale rows to keep the determinant O(1) despite cosh growth
-        A = A / np.linalg.norm(A, axis=1, keepdims=True)
-        return float(np.linalg.det(A))
+        return float(_scaled_det(b, L, x_d, EI, mu, m))
 
     roots: list[float] = []
     grid = np.linspace(0.3 / L, (n + 2) * np.pi / L, 400 * (n + 2))
-    vals = np.array([det(b) for b in grid])
+    vals = _scaled_det(grid, L, x_d, EI, mu, m)
     for i in range(len(grid) - 1):
         if vals[i] == 0.0 or np.sign(vals[i]) != np.sign(vals[i + 1]):
             r = brentq(det, grid[i], grid[i + 1], xtol=1e-14, rtol=1e-14)
