@@ -214,7 +214,10 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
     print(f"gap (floor units, withheld data): {v['gap_before']:.3f} -> {v['gap_after']:.3f}  (floor {v['floor']:.3f}, shrink {v['shrink']:.1%})")
     if v.get("params"):
         sig = v.get("param_sigma", {})
-        print("fitted: " + ", ".join(f"{k} = {x:.5g}" + (f" +/- {sig[k]:.2g}" if sig.get(k) else "") for k, x in v["params"].items()))
+        iv = v.get("param_interval_95") or {}
+        print("fitted: " + ", ".join(f"{k} = {x:.5g}" + (f" +/- {sig[k]:.2g}" if sig.get(k) else "")
+                                     + (f" (95 % [{iv[k][0]:.4g}, {iv[k][1]:.4g}])" if iv.get(k) else "")
+                                     for k, x in v["params"].items()))
     print("ranking (withheld gap): " + ", ".join(f"{r['effect']} {r['gap_after']:.3f}" for r in doc["ranking"]))
     return 0
 

@@ -356,6 +356,36 @@ def test_benchmark_labels_held_out_seeds_and_interval_coverage():
         {"correct": False, "truth": {"gain": 1.10}, "params": {"gain": 2.0}, "param_sigma": {"gain": 0.01}},  # not counted
     ]
     assert B.coverage(rows) == {"gain": {"intervals": 2, "covered": 1, "no_sigma": 1, "rate": 0.5}}
+    # a verdict's own 95 % interval, where it states one, is what is counted (not +- 1.96 sigma)
+    rows = [
+        {"correct": True, "truth": {"gain": 1.10}, "params": {"gain": 1.12}, "param_sigma": {"gain": 0.01},
+         "param_interval_95": {"gain": [1.08, 1.16]}},  # 2.0 sigma, but inside its (Student) interval
+        {"correct": True, "truth": {"gain": 1.10}, "params": {"gain": 1.105}, "param_sigma": {"gain": 0.001},
+         "param_interval_95": {"gain": [1.103, 1.107]}},  # out
+        {"correct": True, "truth": {"gain": 1.10}, "params": {"gain": 1.1}, "param_sigma": {"gain": None},
+         "param_interval_95": {"gain": None}},
+    ]
+    assert B.coverage(rows) == {"gain": {"intervals": 2, "covered": 1, "no_sigma": 1, "rate": 0.5}}
+
+
+def test_a_spread_over_three_bags_takes_students_quantile():
+    """Three values (the fit bag's and two validation bags') give a spread with two degrees of freedom:
+    its 95 % interval is 4.30 spreads wide either side (Student), not 1.96; a curvature sigma alone keeps
+    1.96; both together take Welch-Satterthwaite's degrees of freedom, between the two."""
+    from hubbeam_ros.gap.diagnosis import _intervals_95, _total_sigma
+
+    cons = {"fit_bag": {"a": 1.0, "b": 2.0, "c": 3.0},
+            "by_bag": [{"values": {"a": 1.1, "b": 2.0, "c": 3.3}}, {"values": {"a": 0.9, "b": 2.0, "c": 2.7}}]}
+    curv, total, dof = _total_sigma(cons, {"a": None, "b": 0.05, "c": 0.3})
+    assert total["a"] == pytest.approx(0.1) and dof["a"] == pytest.approx(2.0)
+    assert total["b"] == pytest.approx(0.05) and dof["b"] == math.inf  # no spread: the curvature's
+    assert 2.0 < dof["c"] < 1e3
+    iv = _intervals_95({"a": 1.0, "b": 2.0, "c": 3.0}, total, dof)
+    assert iv["a"] == pytest.approx([1.0 - 0.4303, 1.0 + 0.4303], abs=1e-4)  # t(0.975, 2) = 4.303
+    assert iv["b"] == pytest.approx([2.0 - 0.098, 2.0 + 0.098], abs=1e-3)
+    half_c = (iv["c"][1] - iv["c"][0]) / 2 / total["c"]
+    assert 1.96 < half_c < 4.303
+    assert _intervals_95({"d": 1.0}, {"d": None}, None) == {"d": None}
 
 
 def test_an_effect_outside_the_library_is_unexplained():
@@ -410,6 +440,8 @@ def test_an_explanation_over_another_beam_model_is_not_a_constant_of_the_rig():
     assert d.doc["verdict"]["effect"] == "strain_gain", d.doc["verdict"]["reason"]
     assert d.doc["consistency"]["strain_gain"]["max_z"] < CONSISTENCY_MAX_Z, d.doc["consistency"]
     assert d.doc["verdict"]["param_sigma"]["strain_gain"] >= d.doc["verdict"]["param_sigma_curvature"]["strain_gain"]
+    lo, hi = d.doc["verdict"]["param_interval_95"]["strain_gain"]  # the stated 95 % interval holds the truth
+    assert lo <= 0.93 <= hi and hi - lo >= 2 * 1.96 * d.doc["verdict"]["param_sigma"]["strain_gain"] * (1 - 1e-9)
 
 
 def test_one_bag_is_split_into_fit_and_withheld_windows():
@@ -468,7 +500,7 @@ def test_a_spread_of_nothing_without_a_curvature_is_no_sigma():
 
     cons = {"fit_bag": {"a": 0.9445, "b": 1.25, "c": 2.0},
             "by_bag": [{"values": {"a": 0.9445, "b": 1.25, "c": 2.2}}, {"values": {"a": 0.9445, "b": 1.25, "c": 1.8}}]}
-    _, tot = _total_sigma(cons, {"a": None, "b": 0.03, "c": None})
+    _, tot, _ = _total_sigma(cons, {"a": None, "b": 0.03, "c": None})
     assert tot["a"] is None
     assert tot["b"] == pytest.approx(0.03)
     assert tot["c"] == pytest.approx(0.2)  # the sample spread of 2.0, 2.2, 1.8

@@ -357,6 +357,7 @@ def run_benchmark(
                 "params": v["params"],
                 "effects": v.get("effects"),
                 "param_sigma": v.get("param_sigma"),
+                "param_interval_95": v.get("param_interval_95"),
                 "form": v.get("form"),
                 "best_form": d.doc["ranking"][0].get("form"),
                 "best_pair": (d.doc.get("pairs") or [None])[0],
@@ -397,17 +398,27 @@ def _truth_values(truth: dict) -> dict:
 
 
 def coverage(rows: list[dict], z: float = 1.96) -> dict:
-    """Per parameter, over the right verdicts: how often ``value +- z sigma`` holds the truth (95 %
-    stated for z = 1.96), with the number of intervals; a parameter without a sigma is counted apart."""
+    """Per parameter, over the right verdicts: how often the verdict's 95 % interval (its
+    ``param_interval_95``; for rows without one, ``value +- z sigma``) holds the truth, with the number of
+    intervals; a parameter without an interval or a sigma is counted apart."""
     out: dict[str, dict] = {}
     for r in rows:
         if not r["correct"]:
             continue
         truth = _truth_values(r.get("truth") or {})
+        intervals = r.get("param_interval_95")
         for name, val in (r.get("params") or {}).items():
             if name not in truth:
                 continue
             c = out.setdefault(name, {"intervals": 0, "covered": 0, "no_sigma": 0})
+            if intervals is not None:
+                iv = intervals.get(name)
+                if iv is None:
+                    c["no_sigma"] += 1
+                    continue
+                c["intervals"] += 1
+                c["covered"] += int(iv[0] <= truth[name] <= iv[1])
+                continue
             sg = (r.get("param_sigma") or {}).get(name)
             if sg is None or not math.isfinite(sg):
                 c["no_sigma"] += 1

@@ -502,12 +502,17 @@ def local_fit(cand: Candidate, nominal: ModelSpec, preps: list[Prepared], rig: R
     return f
 
 
-def _total_sigma(cons: dict, curv: dict) -> tuple[dict, dict]:
-    """(curvature sigmas, total sigmas): the total adds in quadrature the sample spread (n - 1) of the
-    values the fit bag and each validation bag give alone, the part of the error that depends on the
-    excitation (on the development seeds the curvature alone held the truth in 15 of 36 95 % intervals,
-    with the spread 38 of 41)."""
-    total = {}
+def _total_sigma(cons: dict, curv: dict) -> tuple[dict, dict, dict]:
+    """(curvature sigmas, total sigmas, their degrees of freedom): the total adds in quadrature the sample
+    spread (n - 1) of the values the fit bag and each validation bag give alone, the part of the error that
+    depends on the excitation (on the development seeds the curvature alone held the truth in 15 of 36 95 %
+    intervals, with the spread 38 of 41).
+
+    A spread over three bags is itself uncertain (two degrees of freedom): the total's degrees of freedom
+    follow Welch-Satterthwaite, ``nu = total^4 / (spread^4 / (n - 1))`` (the curvature's are taken as
+    many), and a 95 % interval takes Student's quantile at ``nu`` (:func:`_intervals_95`), 4.30 for a
+    spread alone over three bags where 1.96 would hold 81 % of normal errors."""
+    total, dof = {}, {}
     for name, v0 in cons["fit_bag"].items():
         vals = [v0] + [r["values"][name] for r in cons["by_bag"]]
         spread = float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
@@ -516,7 +521,30 @@ def _total_sigma(cons: dict, curv: dict) -> tuple[dict, dict]:
         # rough objective, no Newton step taken) is no sigma at all, not a zero one
         moved = spread > 1e-9 * max(abs(float(v0)), 1e-300)
         total[name] = math.hypot(s0 or 0.0, spread) if (s0 is not None or moved) else None
-    return dict(curv), total
+        if total[name] is None:
+            dof[name] = None
+        elif moved:
+            dof[name] = (len(vals) - 1) * (total[name] / spread) ** 4
+        else:
+            dof[name] = math.inf
+    return dict(curv), total, dof
+
+
+def _intervals_95(params: dict, sigma: dict, dof: dict | None) -> dict:
+    """``value -+ t sigma`` per parameter, ``t`` Student's 97.5 % quantile at the sigma's degrees of freedom
+    (1.96 where they are unknown or many); ``None`` without a sigma."""
+    from scipy.stats import t as student
+
+    out = {}
+    for name, v in params.items():
+        s = (sigma or {}).get(name)
+        if s is None or not math.isfinite(s):
+            out[name] = None
+            continue
+        nu = (dof or {}).get(name)
+        q = 1.959963984540054 if nu is None or not math.isfinite(nu) else float(student.ppf(0.975, nu))
+        out[name] = [float(v) - q * s, float(v) + q * s]
+    return out
 
 
 def _narrowed(cand: Candidate, values, share: float = CONSISTENCY_BOX) -> Candidate:
@@ -989,9 +1017,10 @@ def diagnose(
     # intervals: the curvature's sigma and the spread of the values the bags give, together
     sig_curv = None
     sig_total = None
+    sig_dof = None
     cons = consistency.get(effect)
     if cons is not None:
-        sig_curv, sig_total = _total_sigma(cons, row_of(effect).get("param_sigma", {}))
+        sig_curv, sig_total, sig_dof = _total_sigma(cons, row_of(effect).get("param_sigma", {}))
     is_pair = best_pair is not None and effect == best_pair["effect"]
     gap_after = gap_before if effect in ("none", "unexplained") else (best_pair["gap_after"] if is_pair else best["gap_after"])
     winner_spec = fits[effect].spec if effect in fits else (pair_specs[effect] if is_pair else None)
@@ -1011,6 +1040,7 @@ def diagnose(
         sig = {**(sig_total if sig_total is not None else sig), "tilt": exp_tilt["sigma"]}
         sig_total = sig if sig_total is not None else None
         sig_curv = None if sig_curv is None else {**sig_curv, "tilt": exp_tilt["sigma"]}
+        sig_dof = None if sig_dof is None else {**sig_dof, "tilt": math.inf}
         winner_spec = (winner_spec or nominal).with_(psd_scale=exp_tilt["scale"], label=effect)
         lo, hi = exp_tilt["tilt_deg_95"]
         reason += (f"; the identification experiment pins the PSD scale at {exp_tilt['scale']:.5f} (95 % "
@@ -1033,6 +1063,7 @@ def diagnose(
         "param_sigma": sig_total if sig_total is not None else sig,
         "param_sigma_curvature": sig_curv if sig_curv is not None else sig,
         "sigma_from": ("curvature and the spread over the bags" if sig_total is not None else "curvature only"),
+        "param_interval_95": _intervals_95(params, sig_total if sig_total is not None else sig, sig_dof),
         "reason": reason,
         "form": row_of(effect).get("form"),
         "measured_on": [p.rec.source + ("" if p.role == "validate" else " (withheld segments)") for p in val_preps],

@@ -7,6 +7,7 @@ model, and nothing of the stand-in::
     effect: hub_stiction            # the verdict
     params: {breakaway_ratio: 1.14, presliding: 7.5e-06}
     param_sigma: {...}
+    param_interval_95: {breakaway_ratio: [1.02, 1.26], presliding: [...]}   # Student's quantile over few bags
     rig_overrides: {beam.point_mass: 0.031}     # dotted paths of config/rig.yaml
     friction: {law: spring, k_p: ..., breakaway: ..., coulomb: ..., viscous: ..., damping: ..., damping_ratio: ...}
     effects: {motor_gain: 1.0, deadzone: 0.0, input_delay: 0.0, strain_gain: 1.0, psd_tilt: 0.0}
@@ -45,6 +46,9 @@ def model_document(spec: ModelSpec, verdict: dict | None = None) -> dict:
         doc["effect"] = verdict.get("effect")
         doc["params"] = {k: float(v) for k, v in (verdict.get("params") or {}).items()}
         doc["param_sigma"] = {k: (None if v is None else float(v)) for k, v in (verdict.get("param_sigma") or {}).items()}
+        if verdict.get("param_interval_95") is not None:
+            doc["param_interval_95"] = {k: (None if v is None else [float(x) for x in v])
+                                        for k, v in verdict["param_interval_95"].items()}
         doc["gap"] = {"before": verdict.get("gap_before"), "after": verdict.get("gap_after"), "floor": verdict.get("floor")}
     doc.update(spec.describe())
     return doc

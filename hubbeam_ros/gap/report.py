@@ -63,8 +63,11 @@ def write_report(diagnosis, out_dir: str | Path) -> Path:
     ]
     if v.get("params"):
         sig = v.get("param_sigma") or {}
-        md.append("Fitted parameters (1 sigma, " + v.get("sigma_from", "curvature only") + "): "
-                  + ", ".join(f"`{k}` = {x:.5g}" + (f" ± {sig[k]:.2g}" if sig.get(k) else "") for k, x in v["params"].items()))
+        iv = v.get("param_interval_95") or {}
+        md.append("Fitted parameters (1 sigma, " + v.get("sigma_from", "curvature only") + "; 95 % intervals with "
+                  "Student's quantile for a spread over few bags): "
+                  + ", ".join(f"`{k}` = {x:.5g}" + (f" ± {sig[k]:.2g}" if sig.get(k) else "")
+                              + (f" [{iv[k][0]:.4g}, {iv[k][1]:.4g}]" if iv.get(k) else "") for k, x in v["params"].items()))
         md.append("")
     if v.get("best_two"):
         b = v["best_two"]
