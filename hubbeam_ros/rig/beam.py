@@ -25,8 +25,10 @@ import numpy as np
 __all__ = ["CantileverModes", "cantilever_modes"]
 
 
-def _root_basis(b: float, x: np.ndarray | float, d: int) -> np.ndarray:
-    """d-th x-derivative of the two clamped-root basis functions at x."""
+def _root_basis(b: np.ndarray | float, x: np.ndarray | float, d: int) -> np.ndarray:
+    """d-th x-derivative of the two clamped-root basis functions at x (one wavenumber at points ``x``, or
+    wavenumbers ``b`` at one point): shape ``(..., 2)``."""
+    b = np.asarray(b, dtype=float)
     bx = b * np.asarray(x, dtype=float)
     ch, sh, c, s = np.cosh(bx), np.sinh(bx), np.cos(bx), np.sin(bx)
     # derivatives of cosh - cos, sinh - sin
@@ -40,11 +42,12 @@ def _root_basis(b: float, x: np.ndarray | float, d: int) -> np.ndarray:
         f = (sh - s, ch + c)
     else:  # pragma: no cover
         raise ValueError(d)
-    return np.stack(f, axis=-1) * b**d
+    return np.stack(f, axis=-1) * (b**d)[..., None]
 
 
-def _tip_basis(b: float, L: float, x: np.ndarray | float, d: int) -> np.ndarray:
-    """d-th x-derivative of the two free-tip basis functions (in xi = L - x) at x."""
+def _tip_basis(b: np.ndarray | float, L: float, x: np.ndarray | float, d: int) -> np.ndarray:
+    """d-th x-derivative of the two free-tip basis functions (in xi = L - x) at x (as :func:`_root_basis`)."""
+    b = np.asarray(b, dtype=float)
     xi = L - np.asarray(x, dtype=float)
     bx = b * xi
     ch, sh, c, s = np.cosh(bx), np.sinh(bx), np.cos(bx), np.sin(bx)
@@ -60,35 +63,22 @@ def _tip_basis(b: float, L: float, x: np.ndarray | float, d: int) -> np.ndarray:
     else:  # pragma: no cover
         raise ValueError(d)
     # d/dx = -d/dxi
-    return np.stack(f, axis=-1) * b**d * (-1.0) ** d
+    return np.stack(f, axis=-1) * (b**d * (-1.0) ** d)[..., None]
 
 
 def _matching_matrices(b: np.ndarray | float, L: float, x_d: float, EI: float, mu: float, m: float) -> np.ndarray:
-    """The 4x4 matching conditions at x_d for every wavenumber in ``b``: shape ``b.shape + (4, 4)``.
-
-    Unknowns (a1, a2, c1, c2); rows: deflection, slope and moment continuity, then the shear jump
-    ``EI [w'''] = m w^2 w(x_d)``. The same entries as :func:`_root_basis` and
-    :func:`_tip_basis` give, written out so that a whole grid of wavenumbers is one array operation
-    (the root search evaluates thousands).
-    """
+    """The 4x4 matching conditions at x_d for every wavenumber in ``b``: shape ``b.shape + (4, 4)``;
+    unknowns (a1, a2, c1, c2). A whole grid of wavenumbers is one array operation (the root search
+    evaluates thousands)."""
     b = np.asarray(b, dtype=float)
-    r, t = b * x_d, b * (L - x_d)
-    chr_, shr, cr, sr = np.cosh(r), np.sinh(r), np.cos(r), np.sin(r)
-    cht, sht, ct, st = np.cosh(t), np.sinh(t), np.cos(t), np.sin(t)
-    b2, b3 = b * b, b * b * b
-    w2 = EI * b2 * b2 / mu  # omega^2
+    w2 = EI * b**4 / mu  # omega^2
     A = np.empty(b.shape + (4, 4))
-    # root side: cosh - cos, sinh - sin and their x-derivatives
-    A[..., 0, 0], A[..., 0, 1] = chr_ - cr, shr - sr
-    A[..., 1, 0], A[..., 1, 1] = b * (shr + sr), b * (chr_ - cr)
-    A[..., 2, 0], A[..., 2, 1] = b2 * (chr_ + cr), b2 * (shr + sr)
-    A[..., 3, 0] = -EI * b3 * (shr - sr) - m * w2 * (chr_ - cr)
-    A[..., 3, 1] = -EI * b3 * (chr_ + cr) - m * w2 * (shr - sr)
-    # tip side (in xi = L - x; d/dx = -d/dxi), entered with the minus sign of the continuity rows
-    A[..., 0, 2], A[..., 0, 3] = -(cht + ct), -(sht + st)
-    A[..., 1, 2], A[..., 1, 3] = b * (sht - st), b * (cht + ct)
-    A[..., 2, 2], A[..., 2, 3] = -b2 * (cht - ct), -b2 * (sht - st)
-    A[..., 3, 2], A[..., 3, 3] = -EI * b3 * (sht + st), -EI * b3 * (cht - ct)
+    for row, d in enumerate((0, 1, 2)):
+        A[..., row, :2] = _root_basis(b, x_d, d)
+        A[..., row, 2:] = -_tip_basis(b, L, x_d, d)
+    # EI (w_tip''' - w_root''') = m w^2 w(x_d)
+    A[..., 3, :2] = -EI * _root_basis(b, x_d, 3) - (m * w2)[..., None] * _root_basis(b, x_d, 0)
+    A[..., 3, 2:] = EI * _tip_basis(b, L, x_d, 3)
     return A
 
 
