@@ -44,6 +44,8 @@
        rosdep/python.yaml (pip installers). `mcap` (the Python MCAP library)
        has no rosdep key; it comes from the venv (requirements-ros.txt), see
        README "On the bench". -->
+  <!-- numba (hubbeam_ros/gap/kernels.py, the diagnosis only) also comes from the venv: Ubuntu 24.04's
+       python3-numba predates Python 3.12 support; the PyPI wheel keeps apt's numpy. -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python-control-pip</exec_depend>
 

@@ -71,6 +71,8 @@ PY_LIBS = {
     "psutil": ("psutil", "python3-psutil"),
     "distributed": ("distributed", None),
     "threadpoolctl": ("threadpoolctl", None),  # no rosdep key; Ubuntu: python3-threadpoolctl (README apt line)
+    # pip in the venv: Ubuntu 24.04's python3-numba predates Python 3.12 (package.xml says so)
+    "numba": ("numba", None),
 }
 #: Modules the code may import as fallbacks without declaring them: each
 #: arrives with a declared dependency (or the interpreter).

@@ -180,13 +180,12 @@ def kalman_estimates(
     if any(m["nd"] != nd for m in per):
         raise ValueError("kalman_estimates: the models of one pass must have the same number of modes")
     ns, na = 2 * nd, 2 * nd + 1
-    if len(built) == 1:  # one model: its matrices broadcast over the recordings
-        m = per[0]
-        PhiT, CaT, KaT, KnT, Gu, Gt, fc, vt = (m[k] for k in ("PhiT", "CaT", "KaT", "KnT", "Gu", "Gt", "fc", "vt"))
-    else:  # a model per recording: stacked, the same products batched
-        PhiT, CaT, KaT, KnT, Gu, Gt = (np.stack([m[k] for m in per]) for k in ("PhiT", "CaT", "KaT", "KnT", "Gu", "Gt"))
-        fc, vt = (np.array([m[k] for m in per]) for k in ("fc", "vt"))
     F, n = len(recs), recs[0].n
+    # every matrix one per recording (a model's broadcast where they share one): the compiled pass indexes them
+    PhiT, CaT, KaT, KnT, Gt = (np.ascontiguousarray(np.stack([m[k] for m in per]))
+                               for k in ("PhiT", "CaT", "KaT", "KnT", "Gt"))
+    Gu = np.stack([m["Gu"] for m in per])
+    fc, vt = (np.array([m[k] for m in per], dtype=float) for k in ("fc", "vt"))
     Y = np.stack([measurement_matrix(r) for r in recs], axis=1)  # (n, F, 4)
     valid = np.stack([r.psd_valid for r in recs], axis=1)  # (n, F)
     Y[..., 3] = np.where(valid, Y[..., 3], 0.0)  # a PSD out of range is not read (its gain row is 0)
@@ -202,27 +201,15 @@ def kalman_estimates(
     out = np.empty((n, F, 3, na))
     E0 = np.empty((n, F, 4))
     # the readings each row of Z answers (all four; the gauges'; the PSD's), and the drive's input, for
-    # every sample at once: the loop below is left with the filter's own products
+    # every sample at once: the compiled pass is left with the filter's own products
     Yr = np.zeros((n, F, 3, 4))
     Yr[:, :, 0] = Y
     Yr[:, :, 1, 1:3] = Y[..., 1:3]
     Yr[:, :, 2, 3] = Y[..., 3]
-    UG = u[..., None] * Gu  # (n, F, na)
-    all_valid, none_valid = valid.all(axis=1).tolist(), (~valid.any(axis=1)).tolist()
-    matmul, tanh, where = np.matmul, np.tanh, np.where
-    for k in range(n):
-        E = Yr[k] - matmul(Z, CaT)
-        if all_valid[k]:
-            Z += matmul(E, KaT)
-        elif none_valid[k]:
-            Z += matmul(E, KnT)
-        else:
-            Z += matmul(E, where(valid[k][:, None, None], KaT, KnT))  # (F, 4, na) from one gain or one per recording
-        E0[k] = E[:, 0]
-        out[k] = Z
-        tau = fc * tanh(Z[:, 0, nd] / vt)
-        Z = matmul(Z, PhiT)
-        Z[:, 0] += UG[k] - tau[:, None] * Gt
+    UG = np.ascontiguousarray(u[..., None] * Gu)  # (n, F, na)
+    from .kernels import kalman_pass
+
+    kalman_pass(Z, Yr, CaT, KaT, KnT, PhiT, UG, Gt, fc, vt, np.ascontiguousarray(valid), nd, out, E0)
     # innovations: every sample for the encoder and the gauges, the PSD's where it was read
     seen = np.concatenate([np.ones((n, F, 3), dtype=bool), valid[:, :, None]], axis=2)
     innov = np.where(seen, E0 * E0, 0.0).sum(axis=0)  # (F, 4)

@@ -141,22 +141,17 @@ def _predict_plain(specs, rec, ests, seg, dt) -> np.ndarray:
     if any(p.nd != nd for p in parts):
         raise ValueError("variants of one prediction must have the same number of modes")
     G, S, N = len(specs), seg.S, seg.N
-    PhiT = np.stack([p.Phi.T for p in parts])
-    Gu = np.stack([p.Gu for p in parts])[:, None, :]
-    Gt = np.stack([p.Gt for p in parts])[:, None, :]
-    fc = np.array([s.friction_law.coulomb for s in specs])[:, None]
-    vt = np.array([s.friction_law.tanh_velocity for s in specs])[:, None]
-    U = np.stack([_windows(s.motor_voltage(rec.voltage, dt), seg.starts, N) for s in specs])  # (G, S, N)
+    Phi = np.ascontiguousarray(np.stack([p.Phi for p in parts]))
+    Gu = np.stack([p.Gu for p in parts])
+    Gt = np.stack([p.Gt for p in parts])
+    fc = np.array([s.friction_law.coulomb for s in specs], dtype=float)
+    vt = np.array([s.friction_law.tanh_velocity for s in specs], dtype=float)
+    U = np.ascontiguousarray(np.stack([_windows(s.motor_voltage(rec.voltage, dt), seg.starts, N) for s in specs]))  # (G, S, N)
     X = np.stack([anchor_states(s, e, seg.starts, dt) for s, e in zip(specs, ests)])  # (G, S, ns)
     H = np.empty((G, S, N, nd))  # the positions: what the readings depend on
-    tanh = np.tanh
-    matmul = np.matmul
-    for k in range(N):
-        tau = fc * tanh(X[:, :, nd] / vt)
-        X = matmul(X, PhiT)
-        X += U[:, :, k, None] * Gu
-        X -= tau[:, :, None] * Gt
-        H[:, :, k] = X[:, :, :nd]
+    from .kernels import plain_prediction  # compiled (gap/kernels.py); numba is imported only here
+
+    plain_prediction(np.ascontiguousarray(X, dtype=float), Phi, Gu, Gt, U, fc, vt, nd, H)
     return _outputs(H, parts, nd)
 
 
