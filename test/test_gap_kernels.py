@@ -73,3 +73,62 @@ def test_the_compiled_kalman_pass_is_the_documented_recursion():
             Zr[i] = Zr[i] @ Phi[i].T  # each row x' = Phi x
             Zr[i, 0] += UG[k, i] - tau * Gt[i]
     np.testing.assert_allclose(Z, Zr, rtol=0, atol=1e-12 * np.abs(Zr).max())
+
+
+def test_the_compiled_stick_slip_run_is_the_documented_recursion():
+    """A hub on a spring and sliding in turn (random two-mode matrices, a square-wave drive): the compiled
+    run and the law written out here, sample by sample, agree to rounding, through more than ten slips
+    and ten sticks per segment, so that a slip or stick condition changed in the kernel changes the run."""
+    from hubbeam_ros.gap.kernels import spring_prediction
+
+    rng = np.random.default_rng(5)
+    G, S, N, nd = 2, 3, 4000, 2
+    ns = 2 * nd
+    dt = 1e-3
+
+    def flow(k):  # a lightly damped oscillator on the hub (stuck: on its spring) and one beam mode
+        A = np.zeros((ns, ns))
+        A[:nd, nd:] = np.eye(nd)
+        A[nd:, :nd] = -np.diag([k, 40.0])
+        A[nd:, nd:] = -np.diag([0.5, 0.2])
+        A[nd:, :nd] += 0.3 * rng.normal(size=(nd, nd))
+        from scipy.linalg import expm
+
+        return expm(A * dt)
+
+    PhiS = np.stack([flow(900.0) for _ in range(G)])
+    PhiF = np.stack([flow(0.0) for _ in range(G)])
+    GuS, GuF = (np.tile(np.r_[0.0, 0.0, dt, 0.0], (G, 1)) for _ in range(2))
+    GtS, GtF = (np.tile(np.r_[0.0, 0.0, dt, 0.0], (G, 1)) for _ in range(2))
+    t = np.arange(N) * dt
+    U = np.stack([np.stack([1.5 * np.sign(np.sin(2 * np.pi * (2.0 + 0.3 * s + 0.2 * g) * t)) for s in range(S)])
+                  for g in range(G)])
+    kp, tau_s, fc = np.array([900.0, 700.0]), np.array([1.2, 1.0]), np.array([0.8, 0.6])
+    X = 1e-3 * rng.normal(size=(G, S, ns))
+    stuck0 = np.ones((G, S), dtype=bool)
+    anchor0 = X[:, :, 0].copy()
+    direction0 = np.ones((G, S))
+    Cq = rng.normal(size=(G, 4, nd))
+    Y = np.empty((G, S, N, 4))
+    spring_prediction(X, PhiS, GuS, GtS, PhiF, GuF, GtF, U, kp, tau_s, fc, stuck0, anchor0, direction0, Cq, Y)
+
+    slips = sticks = 0
+    for g in range(G):
+        for s in range(S):
+            x, stuck, anchor, d = X[g, s].copy(), True, anchor0[g, s], 1.0
+            seg_slips = seg_sticks = 0
+            for k in range(N):
+                if stuck:
+                    x = PhiS[g] @ x + U[g, s, k] * GuS[g] + kp[g] * anchor * GtS[g]
+                    if kp[g] * abs(x[0] - anchor) >= tau_s[g]:
+                        stuck, d = False, float(np.sign(x[0] - anchor))
+                        seg_slips += 1
+                else:
+                    x = PhiF[g] @ x + U[g, s, k] * GuF[g] - d * fc[g] * GtF[g]
+                    if d * x[nd] <= 0.0:
+                        stuck, anchor = True, x[0]
+                        x[nd] = 0.0
+                        seg_sticks += 1
+                np.testing.assert_allclose(Y[g, s, k], Cq[g] @ x[:nd], rtol=0, atol=1e-12)
+            assert seg_slips >= 10 and seg_sticks >= 10, (seg_slips, seg_sticks)
+            slips, sticks = slips + seg_slips, sticks + seg_sticks

@@ -128,11 +128,9 @@ def predict(specs: list[ModelSpec], rec: Recording, est: KalmanEstimate | Sequen
     return out
 
 
-def _outputs(H: np.ndarray, parts: list, nd: int) -> np.ndarray:
-    """Readings of the positions ``H`` (G, S, N, nd)."""
-    CqT = np.stack([p.Cq.T for p in parts])  # (G, nd, 4)
-    G, S, N = H.shape[:3]
-    return np.matmul(H.reshape(G, S * N, nd), CqT).reshape(G, S, N, 4)
+def _readings_matrix(parts: list) -> np.ndarray:
+    """Each variant's readings of its positions, (G, 4, nd): what the compiled runs write out per sample."""
+    return np.ascontiguousarray(np.stack([p.Cq for p in parts]), dtype=float)
 
 
 def _predict_plain(specs, rec, ests, seg, dt) -> np.ndarray:
@@ -148,11 +146,11 @@ def _predict_plain(specs, rec, ests, seg, dt) -> np.ndarray:
     vt = np.array([s.friction_law.tanh_velocity for s in specs], dtype=float)
     U = np.ascontiguousarray(np.stack([_windows(s.motor_voltage(rec.voltage, dt), seg.starts, N) for s in specs]))  # (G, S, N)
     X = np.stack([anchor_states(s, e, seg.starts, dt) for s, e in zip(specs, ests)])  # (G, S, ns)
-    H = np.empty((G, S, N, nd))  # the positions: what the readings depend on
+    Y = np.empty((G, S, N, 4))
     from .kernels import plain_prediction  # compiled (gap/kernels.py); numba is imported only here
 
-    plain_prediction(np.ascontiguousarray(X, dtype=float), Phi, Gu, Gt, U, fc, vt, nd, H)
-    return _outputs(H, parts, nd)
+    plain_prediction(np.ascontiguousarray(X, dtype=float), Phi, Gu, Gt, U, fc, vt, _readings_matrix(parts), Y)
+    return Y
 
 
 def _spring_initial(spec: ModelSpec, f: SpringStiction, X: np.ndarray, u0: np.ndarray, parts) -> tuple:
@@ -186,16 +184,12 @@ def _predict_spring(specs, rec, ests, seg, dt) -> np.ndarray:
     nd = parts[0].nd
     G, S, N = len(specs), seg.S, seg.N
     fr = [s.friction_law for s in specs]
-    PhiF = np.stack([p.Phi.T for p in parts])
-    GuF = np.stack([p.Gu for p in parts])[:, None, :]
-    GtF = np.stack([p.Gt for p in parts])[:, None, :]
-    PhiS = np.stack([p.PhiS.T for p in parts])
-    GuS = np.stack([p.GuS for p in parts])[:, None, :]
-    GtS = np.stack([p.GtS for p in parts])[:, None, :]
-    kp = np.array([f.k_p for f in fr])[:, None]
-    tau_s = np.array([f.breakaway for f in fr])[:, None]
-    fc = np.array([f.coulomb for f in fr])[:, None]
-    U = np.stack([_windows(s.motor_voltage(rec.voltage, dt), seg.starts, N) for s in specs])
+    PhiF, GuF, GtF = (np.ascontiguousarray(np.stack([getattr(p, k) for p in parts])) for k in ("Phi", "Gu", "Gt"))
+    PhiS, GuS, GtS = (np.ascontiguousarray(np.stack([getattr(p, k) for p in parts])) for k in ("PhiS", "GuS", "GtS"))
+    kp = np.array([f.k_p for f in fr], dtype=float)
+    tau_s = np.array([f.breakaway for f in fr], dtype=float)
+    fc = np.array([f.coulomb for f in fr], dtype=float)
+    U = np.ascontiguousarray(np.stack([_windows(s.motor_voltage(rec.voltage, dt), seg.starts, N) for s in specs]))
     X = np.empty((G, S, 2 * nd))
     stuck = np.empty((G, S), dtype=bool)
     anchor = np.empty((G, S))
@@ -203,39 +197,12 @@ def _predict_spring(specs, rec, ests, seg, dt) -> np.ndarray:
     for g, s in enumerate(specs):
         x0 = anchor_states(s, ests[g], seg.starts, dt)
         stuck[g], anchor[g], direction[g], X[g] = _spring_initial(s, fr[g], x0, U[g, :, 0], parts[g])
-    H = np.empty((G, S, N, nd))  # the positions: what the readings depend on
-    ns = 2 * nd
-    # both phases' flows in one product: [stuck | sliding] side by side; the phase's constant torque
-    # (the spring's anchor, the sliding direction's Coulomb) changes only at an event, so it is kept
-    PhiSF = np.concatenate([PhiS, PhiF], axis=2)  # (G, ns, 2 ns)
-    GuSF = np.concatenate([GuS, GuF], axis=2)  # (G, 1, 2 ns)
-    GtS0, GtF0 = GtS[:, 0, :], GtF[:, 0, :]  # (G, ns)
+    Y = np.empty((G, S, N, 4))
+    from .kernels import spring_prediction  # compiled (gap/kernels.py)
 
-    def biases(anchor, direction):
-        return np.concatenate([(kp * anchor)[:, :, None] * GtS0[:, None, :],
-                               -(direction * fc)[:, :, None] * GtF0[:, None, :]], axis=2)
-
-    bias = biases(anchor, direction)
-    stuck3 = stuck[:, :, None]
-    matmul, where, absolute = np.matmul, np.where, np.abs
-    for k in range(N):
-        Y = matmul(X, PhiSF)
-        Y += U[:, :, k, None] * GuSF
-        Y += bias
-        X = where(stuck3, Y[:, :, :ns], Y[:, :, ns:])
-        th = X[:, :, 0]
-        w = X[:, :, nd]
-        slip = stuck & (kp * absolute(th - anchor) >= tau_s)  # the spring torque reaches the break-away torque
-        stick = ~stuck & (direction * w <= 0.0)  # the sliding hub's velocity reverses
-        if slip.any() or stick.any():
-            direction = where(slip, np.sign(th - anchor), direction)
-            anchor = where(stick, th, anchor)
-            X[:, :, nd] = where(stick, 0.0, w)
-            stuck = (stuck & ~slip) | stick
-            stuck3 = stuck[:, :, None]
-            bias = biases(anchor, direction)
-        H[:, :, k] = X[:, :, :nd]
-    return _outputs(H, parts, nd)
+    spring_prediction(X, PhiS, GuS, GtS, PhiF, GuF, GtF, U, kp, tau_s, fc, stuck, anchor, direction,
+                      _readings_matrix(parts), Y)
+    return Y
 
 
 def free_run(spec: ModelSpec, rec: Recording, x0: np.ndarray) -> np.ndarray:
