@@ -132,3 +132,31 @@ def test_the_compiled_stick_slip_run_is_the_documented_recursion():
                 np.testing.assert_allclose(Y[g, s, k], Cq[g] @ x[:nd], rtol=0, atol=1e-12)
             assert seg_slips >= 10 and seg_sticks >= 10, (seg_slips, seg_sticks)
             slips, sticks = slips + seg_slips, sticks + seg_sticks
+
+
+def test_without_a_writable_cache_the_loops_are_compiled_in_the_process(monkeypatch):
+    """Where numba finds nowhere to cache (no locator: a read-only package and home), importing the
+    kernels does not fail; they compile in the process and give the same run as the cached ones."""
+    import importlib
+
+    import numba.core.caching as caching
+
+    from hubbeam_ros.gap import kernels
+
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # its name before numba 0.61
+    monkeypatch.setattr(impl, "_locator_classes", [])
+    monkeypatch.delenv("NUMBA_CACHE_LOCATOR_CLASSES", raising=False)
+    fresh = importlib.reload(kernels)
+    try:
+        rng = np.random.default_rng(2)
+        G, S, N, nd = 1, 2, 50, 2
+        args = (rng.normal(size=(G, S, 2 * nd)), 0.1 * rng.normal(size=(G, 2 * nd, 2 * nd)), rng.normal(size=(G, 2 * nd)),
+                rng.normal(size=(G, 2 * nd)), rng.normal(size=(G, S, N)), np.ones(G), np.ones(G), rng.normal(size=(G, 4, nd)))
+        a, b = np.empty((G, S, N, 4)), np.empty((G, S, N, 4))
+        fresh.plain_prediction(*args, a)
+        assert type(fresh.plain_prediction._cache).__name__ == "NullCache"  # compiled here, not cached
+    finally:
+        monkeypatch.undo()
+        cached = importlib.reload(kernels)
+    cached.plain_prediction(*args, b)
+    np.testing.assert_array_equal(a, b)

@@ -13,7 +13,8 @@ Imported on first use only (:func:`hubbeam_ros.gap.estimator.kalman_estimates`,
 which the rest of the package (``hubbeam sim``, the nodes) does not pay. The
 compiled code is cached on disk (``cache=True``: ``__pycache__`` beside this
 file, else numba's per-user cache), so only the first run on a machine
-compiles.
+compiles; where neither can be written, each process compiles its own
+(:func:`_compiled`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,17 @@ from numba import njit
 __all__ = ["kalman_pass", "plain_prediction", "spring_prediction"]
 
 
-@njit(cache=True, error_model="numpy")
+def _compiled(fn):
+    """``fn`` compiled by numba, its machine code cached on disk; where numba finds no writable place for
+    the cache (it raises ``RuntimeError: cannot cache function ...: no locator available``), compiled in
+    each process instead: slower to start, the same results."""
+    try:
+        return njit(cache=True, error_model="numpy")(fn)
+    except RuntimeError:
+        return njit(error_model="numpy")(fn)
+
+
+@_compiled
 def kalman_pass(Z, Yr, CaT, KaT, KnT, PhiT, UG, Gt, fc, vt, valid, nd, out, E0):  # pragma: no cover - compiled
     """The steady-state Kalman filter over ``n`` samples of ``F`` recordings, three rows each.
 
@@ -75,7 +86,7 @@ def kalman_pass(Z, Yr, CaT, KaT, KnT, PhiT, UG, Gt, fc, vt, valid, nd, out, E0):
                 Z[i, 0, j] += UG[k, i, j] - tau * Gt[i, j]
 
 
-@njit(cache=True, error_model="numpy")
+@_compiled
 def plain_prediction(X, Phi, Gu, Gt, U, fc, vt, Cq, Y):  # pragma: no cover - compiled
     """Each variant's free run over each segment under the recorded drive, the hub on the tanh friction law.
 
@@ -124,7 +135,7 @@ def plain_prediction(X, Phi, Gu, Gt, U, fc, vt, Cq, Y):  # pragma: no cover - co
                     Y[g, s, k, c] = acc
 
 
-@njit(cache=True, error_model="numpy")
+@_compiled
 def spring_prediction(X, PhiS, GuS, GtS, PhiF, GuF, GtF, U, kp, tau_s, fc, stuck0, anchor0, direction0, Cq,
                       Y):  # pragma: no cover - compiled
     """Each variant's free run on the presliding-spring stick-slip law, events at the sample grid.
