@@ -386,6 +386,9 @@ def test_a_spread_over_three_bags_takes_students_quantile():
     half_c = (iv["c"][1] - iv["c"][0]) / 2 / total["c"]
     assert 1.96 < half_c < 4.303
     assert _intervals_95({"d": 1.0}, {"d": None}, None) == {"d": None}
+    # cut to the search box: a ratio of at least 1, an angle that is positive
+    cut = _intervals_95({"a": 1.0, "b": 2.0}, total, dof, {"a": (0.8, 1.1), "b": (1.95, 3.0)})
+    assert cut["a"] == pytest.approx([0.8, 1.1]) and cut["b"] == pytest.approx([1.95, 2.0 + 0.098], abs=1e-3)
 
 
 def test_an_effect_outside_the_library_is_unexplained():

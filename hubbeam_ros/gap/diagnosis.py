@@ -530,9 +530,12 @@ def _total_sigma(cons: dict, curv: dict) -> tuple[dict, dict, dict]:
     return dict(curv), total, dof
 
 
-def _intervals_95(params: dict, sigma: dict, dof: dict | None) -> dict:
+def _intervals_95(params: dict, sigma: dict, dof: dict | None, box: dict | None = None) -> dict:
     """``value -+ t sigma`` per parameter, ``t`` Student's 97.5 % quantile at the sigma's degrees of freedom
-    (1.96 where they are unknown or many); ``None`` without a sigma."""
+    (1.96 where they are unknown or many), cut to the parameter's search box ``box[name] = (lo, hi)`` where
+    given (the values the candidate can take: a presliding angle is positive, a break-away ratio at least
+    1; with one validation bag the spread has one degree of freedom, t = 12.7, and the published case's
+    presliding interval reached -1.3e-4 rad); ``None`` without a sigma."""
     from scipy.stats import t as student
 
     out = {}
@@ -543,7 +546,10 @@ def _intervals_95(params: dict, sigma: dict, dof: dict | None) -> dict:
             continue
         nu = (dof or {}).get(name)
         q = 1.959963984540054 if nu is None or not math.isfinite(nu) else float(student.ppf(0.975, nu))
-        out[name] = [float(v) - q * s, float(v) + q * s]
+        lo, hi = float(v) - q * s, float(v) + q * s
+        if box and name in box:
+            lo, hi = max(lo, float(box[name][0])), min(hi, float(box[name][1]))
+        out[name] = [lo, hi]
     return out
 
 
@@ -1063,7 +1069,8 @@ def diagnose(
         "param_sigma": sig_total if sig_total is not None else sig,
         "param_sigma_curvature": sig_curv if sig_curv is not None else sig,
         "sigma_from": ("curvature and the spread over the bags" if sig_total is not None else "curvature only"),
-        "param_interval_95": _intervals_95(params, sig_total if sig_total is not None else sig, sig_dof),
+        "param_interval_95": _intervals_95(params, sig_total if sig_total is not None else sig, sig_dof,
+                                           {p.name: (p.lo, p.hi) for c in cands for p in c.params}),
         "reason": reason,
         "form": row_of(effect).get("form"),
         "measured_on": [p.rec.source + ("" if p.role == "validate" else " (withheld segments)") for p in val_preps],
