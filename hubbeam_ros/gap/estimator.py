@@ -104,8 +104,7 @@ def kalman_estimates(
     psd_model_lsb: float = 2.0,
 ) -> list[KalmanEstimate]:
     """Run the nominal-model Kalman filter over each of ``recs`` (of one length and sample time), side by
-    side in one pass over the samples (the floor's twins: the loop's cost is per sample, nearly not per
-    recording).
+    side in one pass over the samples (the floor's twins), a compiled loop (:func:`hubbeam_ros.gap.kernels.kalman_pass`).
 
     The state is augmented with an unmodelled hub torque ``d`` (a random
     walk), so that the filter's hub rate does not lag when the rig's

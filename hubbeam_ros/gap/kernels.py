@@ -94,9 +94,9 @@ def plain_prediction(X, Phi, Gu, Gt, U, fc, vt, Cq, Y):  # pragma: no cover - co
     hub rate), ``x = Phi[g] x + U[g, s, k] Gu[g] - tau Gt[g]``, its readings ``Cq[g] q`` (``q`` the
     positions, the first ``nd`` states) into ``Y[g, s, k]``. The
     segments of a variant are stepped side by side (the innermost loop runs over them: independent, so
-    the compiler vectorises it; 25 variants of 14 two-second segments took 38 ms, stepped one segment at
-    a time 42 ms, with the two state arrays swapped instead of copied 71 ms, the numpy loop 140 ms: one run each,
-    beside the test suite).
+    the compiler vectorises it). Measured in session 14, one run each beside the test suite, on 25
+    variants of 14 two-second segments writing positions: 38 ms; one segment at a time 42 ms; the two
+    state arrays swapped instead of copied 71 ms; the numpy loop 140 ms.
 
     Shapes: ``X`` (G, S, ns) the anchors; ``Phi`` (G, ns, ns); ``Gu``, ``Gt`` (G, ns); ``U`` (G, S, N);
     ``fc``, ``vt`` (G,); ``Cq`` (G, 4, nd); ``Y`` (G, S, N, 4) written.

@@ -4,9 +4,9 @@ Every ``N`` samples the state is re-anchored to the Kalman estimate
 (:mod:`hubbeam_ros.gap.estimator`) and each model variant predicts the next
 ``N`` samples from there, open loop on the recorded command. The segments are
 independent, so all segments of all variants of one call are simulated
-together: one vectorised step advances a (variants x segments x states) array.
-A 30 s bag in 2 s segments costs 2000 vectorised steps, whatever the number
-of variants.
+together, in one compiled loop (:mod:`hubbeam_ros.gap.kernels`) whose
+innermost level runs over the segments; its cost grows with variants x
+segments x samples x states squared.
 
 Friction per variant: the nominal sliding law (Coulomb ``tanh`` part
 evaluated at the step's start and held, viscous part exact in the transition
